@@ -1,0 +1,23 @@
+"""Locate the shipped data folders (models/, tasks/) for editable and wheel installs alike."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parent
+
+
+def data_dir(name: str) -> Path:
+    """Return `models` or `tasks`: inside the wheel (`ens3_mj/_data/`) or beside the package."""
+    for candidate in (_PKG / "_data" / name, _PKG.parent / name):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"ens3_mj data folder {name!r} not found; reinstall the package")
+
+
+def model_path(filename: str = "khepera.xml") -> Path:
+    return data_dir("models") / filename
+
+
+def tasks_dir() -> Path:
+    return data_dir("tasks")

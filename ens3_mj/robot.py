@@ -1,0 +1,49 @@
+"""The Khepera as a dm_control composer Entity (the MJCF lives in models/khepera.xml)."""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_control import composer, mjcf
+
+from .paths import model_path
+from .sensors import FAN_DEG, N_SENSORS, ray_name
+
+
+class Khepera(composer.Entity):
+    """Body, wheels, sensor sites and wheel servos of one Khepera I."""
+
+    def _build(self, name: str = "khepera") -> None:  # type: ignore[override]
+        self._mjcf_root = mjcf.from_path(str(model_path("khepera.xml")))
+        self._mjcf_root.model = name
+        # The standalone file carries a free joint and global options so that it loads and
+        # simulates on its own; in an arena the attachment frame gets the free joint and the
+        # arena owns the options.
+        self._mjcf_root.find("joint", "root").remove()
+        self._mjcf_root.option.timestep = None
+        self._mjcf_root.option.integrator = None
+        self._add_proximity_rays()
+
+    def _add_proximity_rays(self) -> None:
+        """One rangefinder per fan ray of each IR sensor (PyMJCF has no <replicate>).
+
+        Each ray site sits at its sensor site with its +z axis along the ray (rangefinders
+        cast along +z); group 4 keeps them out of the default view.
+        """
+        chassis = self._mjcf_root.find("body", "khepera")
+        for s in range(N_SENSORS):
+            site = self._mjcf_root.find("site", f"ir{s}")
+            heading = float(site.euler[2])
+            for k, phi in enumerate(FAN_DEG):
+                psi = np.radians(heading + phi)
+                name = ray_name("", s, k)
+                chassis.add("site", name=name, pos=site.pos, group=4, size=[0.0005],
+                            zaxis=[float(np.cos(psi)), float(np.sin(psi)), 0.0])
+                self._mjcf_root.sensor.add("rangefinder", name=name, site=name)
+
+    @property
+    def mjcf_model(self) -> mjcf.RootElement:
+        return self._mjcf_root
+
+    @property
+    def actuators(self) -> list:
+        return self._mjcf_root.find_all("actuator")

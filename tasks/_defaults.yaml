@@ -1,0 +1,32 @@
+# Defaults shared by every task; each tasks/NAME.yaml starts from these (not a task itself).
+# Override any key on the command line: python -m ens3_mj.evolve task=light seed=3 population=30
+seed: 0                 # master seed: start poses, sensor noise and variation all derive from it
+population: 50          # target mean population size (the population size n(t) fluctuates)
+generations: 50
+steps: 5000             # control steps per evaluation (one paper "time step" = one control period)
+workers: 0              # evaluation processes; 0 = one per core
+evaluator: pool         # pool (local processes) | ray (a Ray cluster, pip install '.[distributed]')
+ray_address: null       # Ray cluster address for evaluator=ray; null starts a local Ray instance
+out: null               # run directory; default runs/<task>-seed<seed>
+log:
+  rrd: true             # write RUN_DIR/recording.rrd (log=none turns logging off)
+  spawn: false          # stream to a Rerun viewer started on this machine
+  connect: null         # stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy
+  replay_every: 1       # replay the best individual every N generations into the recording
+robot:
+  control_period: 0.04  # s; > the 30 ms serial round trip of N, O and D at 38400 baud
+  physics_timestep: 0.02  # s; 2 physics steps per control step, stable with implicitfast
+  max_speed: 10         # wheel speed (pulses / 10 ms, 8.3 mm/s each) at motor signal 1.0
+  quantize_speed: true  # send integer speeds, as the real robot takes
+  noise:
+    proximity: 0.10     # multiplicative, uniform +-10 %
+    proximity_floor: 10 # additive noise floor, uniform 0..10
+    light: 0.05         # multiplicative, uniform +-5 %
+selection:
+  pressure: 4.0         # rank-based: weight exp(-pressure * rank / (n - 1))
+costs:
+  neuron: 0.0           # fitness cost per hidden neuron per evaluation
+  synapse: 0.0          # fitness cost per synapse per evaluation
+variation:
+  evolve_bias: true
+schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes

@@ -1,0 +1,22 @@
+# Light seeking (paper section 3.2): 16 inputs (8 proximity, then 8 light),
+# F2 = sum_t alpha*M + beta*(1 - dM) + gamma*(1 - P_ls), one lamp in the centre.
+defaults:
+  - _defaults
+  - _self_
+task: light
+experiment: light
+inputs: [proximity, light]
+generations: 50
+terminate_on_collision: false
+fitness:
+  alpha: 0.25           # M = |M0| + |M1| in [0, 2]: move
+  beta: 0.25            # dM = abs(|M0| - |M1|) in [0, 1]: do not turn
+  gamma: 1.0            # P_ls = (min light reading - 50) / 450 in [0, 1]: be near the light
+arena:
+  size: 1.0
+  wall_height: 0.05
+  wall_thickness: 0.02
+  obstacles: []
+  lamps:
+    - {pos: [0.0, 0.0], height: 0.04}   # bulb centre 40 mm above the floor, visual only
+  min_lamp_distance: 0.25               # start poses at least this far (m) from every lamp
