@@ -27,6 +27,19 @@ selection:
 costs:
   neuron: 0.0           # fitness cost per hidden neuron per evaluation
   synapse: 0.0          # fitness cost per synapse per evaluation
-variation:
+variation:               # ENS3 variation operator V (docs/algorithm.md justifies each default)
+  p_insert_neuron: 0.02  # per non-input neuron: grow a new hidden neuron feeding it
+  p_delete_neuron: 0.01  # per hidden neuron (its synapses go with it)
+  p_insert_synapse: 0.05 # per non-input neuron: one new incoming synapse
+  p_delete_synapse: 0.02 # per synapse
+  p_change_weight: 0.3   # per synapse
+  sigma_weight: 0.5      # Gaussian weight step
+  p_change_bias: 0.3     # per non-input neuron (only when evolve_bias)
+  sigma_bias: 0.5        # Gaussian bias step
   evolve_bias: true
+  weight_bound: 10.0     # weights clipped to [-10, 10]
+  bias_bound: 10.0
+  new_weight: 3.0        # a new synapse starts at U(-3, 3)
+  max_hidden: 50
+  require_change: true   # redraw a variation pass that left the child unchanged
 schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes
