@@ -1,0 +1,135 @@
+"""The counterparts of the paper's figures, drawn with matplotlib from run directories.
+
+Used by `ens3_mj.reproduce` (PNG files under docs/) and by the notebooks in notebooks/.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .config import TaskSpec
+
+
+def read_history(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """history.csv as columns of floats."""
+    with open(Path(run_dir) / "history.csv") as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+
+
+def _plt():
+    import matplotlib.pyplot as plt  # headless: matplotlib falls back to Agg by itself
+
+    return plt
+
+
+def draw_arena(ax, arena: dict) -> None:
+    """Walls, obstacles and lamps of an arena, seen from above (m)."""
+    import matplotlib.patches as mp
+
+    half = float(arena.get("size", 1.0)) / 2
+    ax.add_patch(mp.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, lw=2,
+                              color="saddlebrown"))
+    for ob in arena.get("obstacles") or []:
+        x, y = ob["pos"]
+        if ob["shape"] == "cylinder":
+            ax.add_patch(mp.Circle((x, y), ob["radius"], color="tan"))
+        else:
+            hx, hy = ob["size"]
+            yaw = float(ob.get("yaw", 0.0))
+            c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
+            corner = (x - c * hx + s * hy, y - s * hx - c * hy)
+            ax.add_patch(mp.Rectangle(corner, 2 * hx, 2 * hy, angle=yaw, color="tan"))
+    for lamp in arena.get("lamps") or []:
+        ax.plot(*lamp["pos"], marker="*", ms=18, color="gold", mec="darkorange")
+    if arena.get("lamp_motion"):
+        r = arena["lamp_motion"]["radius"]
+        ax.add_patch(mp.Circle((0, 0), r, fill=False, ls=":", color="darkorange"))
+    ax.set_xlim(-half - 0.03, half + 0.03)
+    ax.set_ylim(-half - 0.03, half + 0.03)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def fig_performance(run_dirs: list[str | Path], title: str, path: str | Path | None = None,
+                    max_fitness: float | None = None):
+    """Fig. 1: best performance per generation, with network size below."""
+    plt = _plt()
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                               gridspec_kw={"height_ratios": [2, 1]})
+    for rd in run_dirs:
+        h = read_history(rd)
+        label = Path(rd).name
+        a.plot(h["generation"], h["best_task_fitness"], lw=1, label=label)
+        b.plot(h["generation"], h["best_hidden"] + h["best_synapses"], lw=1, label=label)
+    if max_fitness:
+        a.axhline(max_fitness, color="grey", ls=":", lw=1)
+    a.set(ylabel="best fitness", title=title)
+    b.set(xlabel="generation", ylabel="hidden + synapses\nof the best")
+    a.legend(fontsize=7)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def fig_paths(spec: TaskSpec, paths: list[np.ndarray], title: str,
+              path: str | Path | None = None, ax=None):
+    """Figs. 3 and 5: robot paths (x, y) in the arena, starts marked."""
+    plt = _plt()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5, 5))
+    draw_arena(ax, spec.arena)
+    for p in paths:
+        p = np.asarray(p)
+        ax.plot(p[:, 0], p[:, 1], lw=0.8)
+        ax.plot(p[0, 0], p[0, 1], "ko", ms=3)
+    ax.set_title(title, fontsize=10)
+    if fig is not None and path:
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+    return fig or ax.figure
+
+
+def fig_network(genome, title: str, path: str | Path | None = None, ax=None):
+    """Figs. 2 and 4: the network with inputs around the robot body by sensor position."""
+    from matplotlib.patches import FancyArrowPatch
+
+    from .netdraw import body_outline, draw
+
+    plt = _plt()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 6))
+    d = draw(genome)
+    body = body_outline()
+    ax.plot(body[:, 0], body[:, 1], color="lightgrey", lw=6, zorder=0)
+    rgb = lambda c: tuple(v / 255 for v in c)  # noqa: E731
+    for e in d.edges:
+        pts = np.asarray(e.points)
+        if e.is_self_loop:
+            ax.plot(pts[:, 0], pts[:, 1], color=rgb(e.color), lw=max(e.width, 0.5))
+        else:
+            ax.add_patch(FancyArrowPatch(tuple(pts[0]), tuple(pts[-1]), arrowstyle="-|>",
+                                         mutation_scale=10, color=rgb(e.color),
+                                         lw=max(e.width, 0.5)))
+        ax.annotate(f"{e.weight:.1f}", e.label_pos, fontsize=6, color=rgb(e.color))
+    for n in d.nodes:
+        filled = n.kind in ("proximity", "light", "input")
+        ax.scatter([n.x], [n.y], s=160, color=rgb(n.color) if filled else "white",
+                   edgecolors=rgb(n.color), linewidths=2, zorder=3)
+        ax.annotate(n.label, (n.x, n.y), fontsize=6, ha="center", va="center", zorder=4,
+                    color="white" if filled else "black")
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.set_title(f"{title}\n{genome.n_hidden} hidden, {genome.n_synapses} synapses",
+                 fontsize=10)
+    if fig is not None and path:
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+    return fig or ax.figure
