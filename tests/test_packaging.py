@@ -1,0 +1,27 @@
+"""models/ and tasks/ ship in the wheel: the package works installed from it, from any folder."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_wheel_carries_models_and_tasks(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+                    str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)
+    wheel = next(tmp_path.glob("ens3_mj-*.whl"))
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    assert (site / "ens3_mj/_data/models/khepera.xml").is_file()
+    code = ("import ens3_mj, ens3_mj.paths as p; assert str(p.model_path()).startswith(%r); "
+            "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation))"
+            % str(site))
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                       text=True, env={"PYTHONPATH": str(site), "MUJOCO_GL": "disable",
+                                       "PATH": "/usr/bin:/bin"}, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "['light', 'proximity']" in r.stdout
