@@ -9,8 +9,8 @@ inputs: [proximity, light]
 generations: 50
 terminate_on_collision: false
 fitness:
-  alpha: 0.25           # M = |M0| + |M1| in [0, 2]: move
-  beta: 0.25            # dM = abs(|M0| - |M1|) in [0, 1]: do not turn
+  alpha: 0.1            # M = |M0| + |M1| in [0, 2]: move (see the note below)
+  beta: 0.1             # dM = abs(|M0| - |M1|) in [0, 1]: do not turn
   gamma: 1.0            # P_ls = (min light reading - 50) / 450 in [0, 1]: be near the light
 arena:
   size: 1.0
@@ -20,3 +20,7 @@ arena:
   lamps:
     - {pos: [0.0, 0.0], height: 0.04}   # bulb centre 40 mm above the floor, visual only
   min_lamp_distance: 0.25               # start poses at least this far (m) from every lamp
+# Why alpha = beta = 0.1: with unsigned motor outputs, turning on the spot (M0 = -M1) scores as
+# much M and as little dM as driving straight, so the paper's F2 pays a spinning robot too.
+# With alpha = beta = 0.25 both of our first light runs (seeds 0 and 1, 50 generations) evolved
+# spinners that never left their start; with 0.1 the light term dominates and seekers evolve.
