@@ -6,15 +6,71 @@
   log_generation(result, row, wall_s, replay) -- one finished generation; `replay` is a
                                      RolloutResult with trace, or None
   close()
+
+RerunRecorder answers wants_replays=False: it replays the best of each due generation itself,
+on a background thread, so the replay overlaps the next generation's evaluation instead of
+pausing evolution (see the class). A replay that evolve passes anyway is logged as well.
+
+What is recorded, the entity paths and the timelines are described in docs/rerun.md. In short:
+timeline `generation` carries the evolution statistics, the best network and the replayed path
+of each generation; timelines `step` and `sim_time` carry the replays step by step, laid end to
+end: the replay of generation g occupies steps g * (steps + 1) ... g * (steps + 1) + its length,
+so one timeline holds every replay without two of them sharing a time, and a step value tells
+its generation. The functions below the recorder (scene, network, episode, blueprint) are shared
+with `python -m ens3_mj.replay`.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import logging
+import math
+import queue
+import socket
+import sys
+import threading
+import urllib.parse
+import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from . import netdraw
+from .arenas import ROBOT_RADIUS, lamp_position
 from .config import TaskSpec
+from .errors import UserError
 
+if TYPE_CHECKING:  # rerun takes a second to import; log=none never pays for it
+    import rerun as rr
+
+    from .ens3.algorithm import GenerationResult
+    from .ens3.genome import Genome
+    from .evaluator import RolloutResult
+
+log = logging.getLogger(__name__)
+
+APP_ID = "ens3-mj"
+REPLAY_APP_ID = "ens3-mj-replay"
+DEFAULT_PORT = 9876
+COLLISION_TOLERANCE = 0.0015  # m: centre closer than radius + this to a surface = contact
+GRAPH_SCALE = 200.0  # netdraw units -> graph view units
+
+# colours (RGB)
+WALL = (150, 150, 150)
+OBSTACLE = (110, 110, 110)
+LAMP = (255, 200, 0)
+PATH = (40, 120, 220)
+START = (40, 170, 70)
+COLLISION = (230, 30, 30)
+ROBOT = (40, 120, 40)
+SERIES = [(228, 26, 28), (55, 126, 184), (77, 175, 74), (152, 78, 163), (255, 127, 0),
+          (166, 86, 40), (247, 129, 191), (90, 90, 90)]
+MOTOR_COLORS = [(30, 150, 70), (200, 60, 160)]
+
+
+# -- recorders -------------------------------------------------------------------------------
 
 class NullRecorder:
     """log=none: record nothing."""
@@ -31,8 +87,581 @@ class NullRecorder:
         pass
 
 
+class RerunRecorder:
+    """Streams one run's evolution (and the replays of its best individuals) to Rerun.
+
+    The replays run here, on a background thread with its own Rollout, rather than in evolve's
+    loop (so `wants_replays` is False and evolve passes replay=None): a replay of the best is
+    one more full-length episode, and run in line it would keep every evaluation worker idle
+    while it lasts. On the thread it overlaps the next generation's evaluation, during which
+    evolve's main thread only waits. At most two replays are outstanding; close() waits for
+    them, so the file is complete when evolve returns. A replay evolve does pass is logged too.
+    """
+
+    wants_replays = False  # see above: the recorder replays on its own thread
+
+    def __init__(self, cfg: dict[str, Any], spec: TaskSpec, run_dir: Path,
+                 resumed: bool = False) -> None:
+        log_cfg = cfg.get("log") or {}
+        self.spec = spec
+        self.stride = spec.steps + 1
+        self.dt = spec.robot.control_period
+        self.replay_every = int(log_cfg.get("replay_every", 1) or 0)
+        self.path = recording_path(run_dir, resumed) if log_cfg.get("rrd") else None
+        blueprint = default_blueprint(spec, "generation")
+        self.rec = open_stream(APP_ID, run_recording_id(cfg, run_dir), self.path,
+                               spawn=bool(log_cfg.get("spawn")), connect=log_cfg.get("connect"),
+                               blueprint=blueprint)
+        self.rec.send_recording_name(f"{spec.name} {Path(run_dir).name}")
+        log_scene(self.rec, spec)
+        log_evolution_styles(self.rec)
+        self._jobs: queue.Queue = queue.Queue(maxsize=1)
+        self._thread: threading.Thread | None = None
+        if self.replay_every > 0:
+            self._thread = threading.Thread(target=self._replay_loop, name="ens3-mj-replays",
+                                            daemon=True)
+            self._thread.start()
+
+    def replay_due(self, generation: int) -> bool:
+        """Whether generation's best is replayed into the recording (log.replay_every)."""
+        return self.replay_every > 0 and generation % self.replay_every == 0
+
+    def log_generation(self, result: GenerationResult, row: dict[str, Any], wall_s: float,
+                       replay: RolloutResult | None) -> None:
+        """Statistics and best network of one generation now; its replay now when given,
+        else on the replay thread when due."""
+        import rerun as rr
+
+        rec, g = self.rec, result.generation
+        _set_index(rec, "generation", g, g * self.stride, self.dt)
+        evals = float(row["evaluations"]) / wall_s if wall_s > 0 else float("nan")
+        scalars = {
+            "fitness/best": float(row["best_fitness"]),
+            "fitness/mean": float(row["mean_fitness"]),
+            "fitness/median": float(row["median_fitness"]),
+            "size/best_hidden": float(row["best_hidden"]),
+            "size/mean_hidden": float(row["mean_hidden"]),
+            "size/best_synapses": float(row["best_synapses"]),
+            "size/mean_synapses": float(row["mean_synapses"]),
+            "population": float(row["population"]),
+            "evals_per_s": evals,
+        }
+        for name, value in scalars.items():
+            rec.log(f"/evolution/{name}", rr.Scalars(value))
+        log_network(rec, result.best_genome)
+        lines = [f"### generation {g}",
+                 f"**best** {result.best_fitness:.1f} (task {result.best_task_fitness:.1f}) · "
+                 f"mean {result.mean_fitness:.1f} · median {float(row['median_fitness']):.1f}",
+                 "",
+                 f"**population** {result.population_size} · **best net** {row['best_hidden']} "
+                 f"hidden / {row['best_synapses']} synapses · mean "
+                 f"{float(row['mean_hidden']):.1f} / {float(row['mean_synapses']):.1f}",
+                 "",
+                 f"{evals:.1f} evaluations/s ({wall_s:.2f} s) · episode seed {result.episode_seed}"]
+        if replay is not None:
+            self._log_replay(g, lines, replay)
+        else:
+            rec.log("/summary", rr.TextDocument("\n".join(lines),
+                                                media_type=rr.MediaType.MARKDOWN))
+            if self._thread is not None and self._thread.is_alive() and self.replay_due(g):
+                self._jobs.put((g, result.best_genome.copy(), result.episode_seed, lines))
+        rec.reset_time()
+
+    def _log_replay(self, g: int, lines: list[str], replay: RolloutResult) -> None:
+        """The summary with the replay's outcome, then the replay itself (from any thread:
+        Rerun's time context is per thread)."""
+        import rerun as rr
+
+        _set_index(self.rec, "generation", g, g * self.stride, self.dt)
+        text = "\n".join([*lines, "", replay_line(replay, self.spec)])
+        self.rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
+        log_episode(self.rec, self.spec, replay, "generation", g, g * self.stride)
+        self.rec.reset_time()
+
+    def _replay_loop(self) -> None:
+        from .evaluator import Rollout
+
+        rollout = None
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            g, genome, seed, lines = job
+            try:
+                if rollout is None:
+                    rollout = Rollout(self.spec)
+                self._log_replay(g, lines, rollout.run(genome, seed, trace=True))
+            except Exception:  # noqa: BLE001 - a failed replay must not end the run
+                log.exception("replay of generation %d failed; the recording lacks it", g)
+
+    def close(self) -> None:
+        """Finish the outstanding replays, then flush and close the recording."""
+        if self._thread is not None and self._thread.is_alive():
+            self._jobs.put(None)
+            self._thread.join()
+        close_stream(self.rec)
+
+
 def make_recorder(cfg: dict[str, Any], spec: TaskSpec, run_dir: Path, resumed: bool = False):
-    log = cfg.get("log") or {}
-    if not (log.get("rrd") or log.get("spawn") or log.get("connect")):
+    log_cfg = cfg.get("log") or {}
+    if not (log_cfg.get("rrd") or log_cfg.get("spawn") or log_cfg.get("connect")):
         return NullRecorder()
-    return NullRecorder()  # replaced by the Rerun recorder
+    return RerunRecorder(cfg, spec, Path(run_dir), resumed)
+
+
+# -- streams ---------------------------------------------------------------------------------
+
+def recording_path(run_dir: Path, resumed: bool) -> Path:
+    """recording.rrd, or on resume the first free recording_partN.rrd (N >= 2), so the file of
+    the first session stays complete; all parts share one recording id."""
+    first = Path(run_dir) / "recording.rrd"
+    if not resumed or not first.exists():
+        return first
+    n = 2
+    while (Path(run_dir) / f"recording_part{n}.rrd").exists():
+        n += 1
+    return Path(run_dir) / f"recording_part{n}.rrd"
+
+
+def run_recording_id(cfg: dict[str, Any], run_dir: Path) -> str:
+    """The same id for every session of one run (so the viewer merges recording_part*.rrd):
+    derived from what defines the experiment, not from what resume may change."""
+    keep = {k: v for k, v in cfg.items()
+            if k not in ("generations", "workers", "evaluator", "ray_address", "log", "out")}
+    text = json.dumps(keep, sort_keys=True, default=str) + "|" + Path(run_dir).resolve().name
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, "ens3-mj:" + hashlib.sha256(
+        text.encode()).hexdigest()))
+
+
+def _viewer_executable() -> str:
+    here = Path(sys.executable).parent / "rerun"
+    return str(here) if here.exists() else "rerun"
+
+
+def _reachable(url: str, timeout: float = 1.0) -> bool:
+    u = urllib.parse.urlparse(url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
+    host = u.hostname or "127.0.0.1"
+    port = u.port or (443 if u.scheme == "https" else DEFAULT_PORT)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def open_stream(app_id: str, recording_id: str | None, path: Path | None, spawn: bool = False,
+                connect: str | None = None, blueprint: Any = None) -> rr.RecordingStream:
+    """A recording stream to the file `path`, a spawned viewer and/or a running one at
+    `connect`. A viewer that cannot be reached is a UserError here, before any work is done
+    (an unreachable gRPC sink would otherwise stall every log call for seconds)."""
+    import rerun as rr
+
+    sinks: list[Any] = []
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(path)))
+    rec = rr.RecordingStream(app_id, recording_id=recording_id)
+    rec.set_log_time_enabled(False)  # no wall-clock timeline: a recording's times are its own
+    rec.set_log_tick_enabled(False)
+    if spawn:
+        url = f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
+        if not _reachable(url, 0.3):
+            rr.spawn(port=DEFAULT_PORT, connect=False, hide_welcome_screen=True, recording=rec,
+                     executable_path=_viewer_executable())
+        if not _reachable(url):
+            raise UserError("log.spawn: the Rerun viewer did not start (no display on this "
+                            "machine?); drop spawn=true and open the .rrd file with `rerun FILE`")
+        sinks.append(rr.GrpcSink(url))
+    if connect:
+        if not str(connect).startswith(("rerun://", "rerun+http://", "rerun+https://")):
+            raise UserError(f"log.connect={connect!r} is not a Rerun URL; use e.g. "
+                            f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy")
+        if not _reachable(str(connect)):
+            raise UserError(f"log.connect: no Rerun viewer answers at {connect}; start one with "
+                            "`rerun` first, or drop log.connect")
+        sinks.append(rr.GrpcSink(str(connect)))
+    rec.set_sinks(*sinks, default_blueprint=blueprint)
+    return rec
+
+
+def close_stream(rec: rr.RecordingStream) -> None:
+    """Flush everything (the file gets its footer) and detach the sinks."""
+    try:
+        rec.flush(timeout_sec=10.0)
+    except RuntimeError as exc:  # a viewer that went away must not fail the run
+        log.warning("rerun: %s", exc)
+    rec.disconnect()
+
+
+def _set_index(rec: rr.RecordingStream, index: str, value: int, step: int, dt: float) -> None:
+    """Per-episode data sits at its index value and at the first step of its replay, so it
+    shows on the `generation` (or `start`) timeline and on the step timelines alike."""
+    rec.reset_time()
+    rec.set_time(index, sequence=int(value))
+    rec.set_time("step", sequence=int(step))
+    rec.set_time("sim_time", duration=step * dt)
+
+
+# -- static scene ----------------------------------------------------------------------------
+
+def _circle(cx: float, cy: float, r: float, n: int = 48) -> np.ndarray:
+    a = np.linspace(0.0, 2 * math.pi, n + 1)
+    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def _square(half: float) -> np.ndarray:
+    return np.array([[-half, -half], [half, -half], [half, half], [-half, half], [-half, -half]])
+
+
+def _box(x: float, y: float, hx: float, hy: float, yaw_deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
+    return corners @ np.array([[c, s], [-s, c]]) + [x, y]
+
+
+def arena_outlines(arena: dict[str, Any]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(wall strips, obstacle strips) of the arena in world metres."""
+    half = float(arena.get("size", 1.0)) / 2
+    t = float(arena.get("wall_thickness", 0.02))
+    walls = [_square(half), _square(half + t)]
+    obstacles = []
+    for ob in arena.get("obstacles") or []:
+        x, y = ob["pos"]
+        if ob["shape"] == "box":
+            obstacles.append(_box(x, y, *ob["size"], float(ob.get("yaw", 0.0))))
+        else:
+            obstacles.append(_circle(x, y, float(ob["radius"])))
+    return walls, obstacles
+
+
+def _rgba(rgb: tuple[int, int, int], alpha: int = 255) -> tuple[int, int, int, int]:
+    return (*rgb, alpha)
+
+
+def log_scene(rec: rr.RecordingStream, spec: TaskSpec) -> None:
+    """Static: the arena (walls, obstacles, fixed lamps), the robot's body and sensor sites,
+    and the styles of the behaviour plots."""
+    import rerun as rr
+
+    arena = spec.arena
+    # Rerun's 2-D views put +y down; flip the whole arena so north is up, as in MuJoCo's top view
+    rec.log("/arena", rr.Transform3D(mat3x3=np.diag([1.0, -1.0, 1.0])), static=True)
+    walls, obstacles = arena_outlines(arena)
+    rec.log("/arena/walls", rr.LineStrips2D(walls, colors=[WALL], radii=[0.004]), static=True)
+    if obstacles:
+        rec.log("/arena/obstacles", rr.LineStrips2D(
+            obstacles, colors=[OBSTACLE], radii=[0.003],
+            labels=[f"obstacle{i}" for i in range(len(obstacles))], show_labels=False),
+            static=True)
+    lamps = arena.get("lamps") or []
+    if lamps:
+        if arena.get("lamp_motion") is None:
+            pos = [lamp_position(arena, i, 0.0)[:2] for i in range(len(lamps))]
+            rec.log("/arena/lamps", rr.Points2D(pos, colors=[LAMP], radii=[0.015],
+                                                labels=[f"lamp{i}" for i in range(len(lamps))]),
+                    static=True)
+        else:
+            r = float(arena["lamp_motion"]["radius"])
+            rec.log("/arena/lamp_orbit", rr.LineStrips2D([_circle(0.0, 0.0, r, 96)],
+                                                         colors=[_rgba(LAMP, 90)], radii=[0.001]),
+                    static=True)
+    # the robot's body, in the robot frame (x forward, y left, metres)
+    rec.log("/arena/robot/body", rr.LineStrips2D([_circle(0.0, 0.0, ROBOT_RADIUS)],
+                                                 colors=[ROBOT], radii=[0.0015]), static=True)
+    rec.log("/arena/robot/heading", rr.Arrows2D(origins=[(0.0, 0.0)], vectors=[(0.022, 0.0)],
+                                                colors=[ROBOT], radii=[0.0012]), static=True)
+    rec.log("/arena/robot/wheels", rr.Boxes2D(centers=[(0.0, 0.026), (0.0, -0.026)],
+                                              half_sizes=[(0.0075, 0.0015)] * 2,
+                                              colors=[(30, 30, 30)]), static=True)
+    sites = netdraw.sensor_sites()
+    ir = [sites[f"ir{i}"][:2] for i in range(8)]
+    rec.log("/arena/robot/ir", rr.Points2D(ir, radii=[0.0025], colors=[(70, 70, 70)],
+                                           labels=[f"ir{i}" for i in range(8)],
+                                           show_labels=False), static=True)
+    if spec.uses_light:  # same sites as the IR sensors; drawn 5 mm inside so both show
+        ls = [np.asarray(p) * (1 - 0.005 / math.hypot(*p)) for p in ir]
+        rec.log("/arena/robot/ls", rr.Points2D(ls, radii=[0.002], colors=[(120, 100, 0)],
+                                               labels=[f"ls{i}" for i in range(8)],
+                                               show_labels=False), static=True)
+    rec.log("/network_drawing/body", rr.LineStrips2D([_flip(netdraw.body_outline())],
+                                                     colors=[(170, 170, 170)], radii=[0.006]),
+            static=True)
+    rec.log("/behaviour/proximity", rr.SeriesLines(names=[f"ir{i}" for i in range(8)],
+                                                   colors=SERIES), static=True)
+    if spec.uses_light:
+        rec.log("/behaviour/light", rr.SeriesLines(names=[f"ls{i}" for i in range(8)],
+                                                   colors=SERIES), static=True)
+    rec.log("/behaviour/motors", rr.SeriesLines(names=["motor_left", "motor_right"],
+                                                colors=MOTOR_COLORS), static=True)
+    rec.log("/behaviour/reward", rr.SeriesLines(names=["reward"], colors=[(90, 90, 90)]),
+            static=True)
+
+
+def log_evolution_styles(rec: rr.RecordingStream) -> None:
+    import rerun as rr
+
+    styles = {"fitness/best": ("best", (215, 50, 40)), "fitness/mean": ("mean", (55, 126, 184)),
+              "fitness/median": ("median", (77, 175, 74)),
+              "size/best_hidden": ("best hidden", (140, 70, 200)),
+              "size/mean_hidden": ("mean hidden", (200, 160, 230)),
+              "size/best_synapses": ("best synapses", (255, 127, 0)),
+              "size/mean_synapses": ("mean synapses", (255, 200, 140)),
+              "population": ("population", (90, 90, 90)),
+              "evals_per_s": ("evaluations / s", (40, 120, 220))}
+    for name, (label, color) in styles.items():
+        rec.log(f"/evolution/{name}", rr.SeriesLines(names=[label], colors=[color]), static=True)
+
+
+# -- network ---------------------------------------------------------------------------------
+
+def _flip(xy: Any) -> np.ndarray:
+    """netdraw's y-up drawing -> Rerun's y-down 2-D views."""
+    a = np.asarray(xy, dtype=float).reshape(-1, 2).copy()
+    a[:, 1] *= -1
+    return a
+
+
+def _node_label(n: netdraw.NodeDraw) -> str:
+    return n.label if not n.bias else f"{n.label} b={n.bias:+.2f}"  # no bias, or zero
+
+
+def log_network(rec: rr.RecordingStream, genome: Genome, static: bool = False) -> None:
+    """The genome as a graph (/network/graph: one node per neuron, one edge per synapse), the
+    weights as beads on the edges (/network/weights: colour = sign, size = |weight|, label =
+    weight; Rerun's graph edges cannot be styled), and as a drawing with coloured arrows of
+    weight-dependent width (/network_drawing)."""
+    import rerun as rr
+
+    d = netdraw.draw(genome)
+    nodes, edges = d.nodes, d.edges
+    pos = _flip([(n.x, n.y) for n in nodes]) * GRAPH_SCALE
+    scale = max((abs(e.weight) for e in edges), default=1.0) or 1.0
+    rec.log("/network/graph",
+            rr.GraphNodes([str(n.id) for n in nodes], positions=pos,
+                          colors=[n.color for n in nodes], labels=[_node_label(n) for n in nodes],
+                          radii=[netdraw.NODE_RADIUS * GRAPH_SCALE] * len(nodes),
+                          show_labels=True),
+            rr.GraphEdges([(str(e.source), str(e.target)) for e in edges], graph_type="directed"),
+            static=static)
+    beads = _flip([e.label_pos for e in edges]) * GRAPH_SCALE
+    rec.log("/network/weights",
+            rr.GraphNodes([f"w{e.source}>{e.target}" for e in edges], positions=beads,
+                          colors=[e.color for e in edges],
+                          labels=[f"{e.weight:+.2f}" for e in edges],
+                          radii=[(0.012 + 0.03 * min(abs(e.weight) / scale, 1.0)) * GRAPH_SCALE
+                                 for e in edges],
+                          show_labels=True),
+            static=static)
+    # the drawing (Spatial2D): arrows for synapses, loops for self-connections
+    straight = [e for e in edges if not e.is_self_loop]
+    loops = [e for e in edges if e.is_self_loop]
+    a = _flip([e.points[0] for e in straight])
+    b = _flip([e.points[-1] for e in straight])
+    rec.log("/network_drawing/synapses",
+            rr.Arrows2D(origins=a, vectors=b - a, colors=[e.color for e in straight],
+                        radii=[e.width / 2 for e in straight]), static=static)
+    rec.log("/network_drawing/self_loops",
+            rr.LineStrips2D([_flip(e.points) for e in loops], colors=[e.color for e in loops],
+                            radii=[e.width / 2 for e in loops]), static=static)
+    rec.log("/network_drawing/weights",
+            rr.Points2D(_flip([e.label_pos for e in edges]), radii=[0.004],
+                        colors=[e.color for e in edges],
+                        labels=[f"{e.weight:+.2f}" for e in edges], show_labels=True),
+            static=static)
+    rec.log("/network_drawing/neurons",
+            rr.Points2D(_flip([(n.x, n.y) for n in nodes]), radii=[netdraw.NODE_RADIUS],
+                        colors=[n.color for n in nodes], labels=[_node_label(n) for n in nodes],
+                        show_labels=True), static=static)
+
+
+# -- one replayed episode --------------------------------------------------------------------
+
+def clearance(arena: dict[str, Any], xy: np.ndarray) -> np.ndarray:
+    """Free distance (m) from each point of `xy` (n, 2) to the nearest wall or obstacle;
+    arenas.clearance for many points at once."""
+    x, y = xy[:, 0], xy[:, 1]
+    half = float(arena.get("size", 1.0)) / 2
+    best = np.minimum(half - np.abs(x), half - np.abs(y))
+    for ob in arena.get("obstacles") or []:
+        ox, oy = ob["pos"]
+        if ob["shape"] == "cylinder":
+            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
+        else:
+            yaw = math.radians(float(ob.get("yaw", 0.0)))
+            c, s = math.cos(yaw), math.sin(yaw)
+            lx = c * (x - ox) + s * (y - oy)
+            ly = -s * (x - ox) + c * (y - oy)
+            hx, hy = ob["size"]
+            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
+            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
+                np.maximum(qx, qy), 0.0)
+        best = np.minimum(best, d)
+    return best
+
+
+def collision_steps(spec: TaskSpec, pose: np.ndarray, collided: bool) -> np.ndarray:
+    """Steps at which the robot comes into contact with a wall or obstacle (the first step of
+    each contact), from the replayed path; the last step when the episode ended in one."""
+    touching = clearance(spec.arena, pose[:, :2]) < ROBOT_RADIUS + COLLISION_TOLERANCE
+    starts = np.flatnonzero(touching & ~np.concatenate([[False], touching[:-1]]))
+    if collided and not starts.size:
+        starts = np.array([len(pose) - 1])
+    return starts
+
+
+def _rgba_u32(r: np.ndarray, g: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return ((r.astype(np.uint32) << 24) | (g.astype(np.uint32) << 16)
+            | (b.astype(np.uint32) << 8) | np.uint32(255))
+
+
+def _activity_colors(values: np.ndarray, lo_rgb: tuple, hi_rgb: tuple) -> np.ndarray:
+    """values in [0, 1], shape (n, 8) -> RGBA u32 per value, from lo_rgb to hi_rgb."""
+    v = np.clip(values, 0.0, 1.0).ravel()
+    ch = [np.rint(lo + (hi - lo) * v) for lo, hi in zip(lo_rgb, hi_rgb, strict=True)]
+    return _rgba_u32(*ch)
+
+
+def replay_line(replay: RolloutResult, spec: TaskSpec) -> str:
+    x, y, yaw = replay.start_pose
+    if replay.failed:
+        return (f"**replay**: numerically unstable at step {replay.steps}; scored "
+                f"{replay.fitness:.1f}")
+    end = "collided" if replay.collided else "no collision"
+    return (f"**replay**: fitness {replay.fitness:.2f} in {replay.steps}/{spec.steps} steps, "
+            f"{end}; start ({x:+.3f}, {y:+.3f}) m, {math.degrees(yaw):+.0f} deg")
+
+
+def log_episode(rec: rr.RecordingStream, spec: TaskSpec, replay: RolloutResult, index: str,
+                value: int, offset: int) -> None:
+    """One traced episode: its path, start and collisions at (`index`=value, step=offset) and
+    its poses, readings, motor signals and rewards step by step from step `offset` on
+    (columnar: a handful of send_columns calls, whatever the episode length)."""
+    import rerun as rr
+
+    tr = replay.trace
+    if not tr or "pose" not in tr:  # a failed rollout carries no trace
+        return
+    dt = spec.robot.control_period
+    pose = tr["pose"]
+    n = len(pose)
+    _set_index(rec, index, value, offset, dt)
+    rec.log("/arena/path", rr.LineStrips2D([pose[:, :2]], colors=[PATH], radii=[0.0025]))
+    rec.log("/arena/start", rr.Points2D([pose[0, :2]], colors=[START], radii=[0.008],
+                                        labels=["start"]))
+    hits = collision_steps(spec, pose, replay.collided)
+    rec.log("/arena/collisions", rr.Points2D(pose[hits, :2], colors=[COLLISION], radii=[0.012],
+                                             labels=["collision"] * len(hits)))
+    # the final pose on the `index` timeline alone (robot, lamps): where the replay ended
+    rec.reset_time()
+    rec.set_time(index, sequence=int(value))
+    rec.log("/arena/robot", rr.Transform3D(translation=[pose[-1, 0], pose[-1, 1], 0.0],
+                                           quaternion=_quat(pose[-1:, 2])[0]))
+    lamps = tr.get("lamps")
+    moving = lamps is not None and lamps.size and spec.arena.get("lamp_motion") is not None
+    if moving:
+        rec.log("/arena/lamps", rr.Points2D(lamps[-1, :, :2], colors=[LAMP], radii=[0.015]))
+    rec.reset_time()
+    steps = offset + np.arange(n)
+    idx = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * dt)]
+    rec.send_columns("/arena/robot", indexes=idx, columns=rr.Transform3D.columns(
+        translation=np.column_stack([pose[:, :2], np.zeros(n)]), quaternion=_quat(pose[:, 2])))
+    if moving:
+        n_l = lamps.shape[1]
+        rec.send_columns("/arena/lamps", indexes=idx, columns=rr.Points2D.columns(
+            positions=lamps[:, :, :2].reshape(-1, 2), colors=[LAMP] * (n * n_l),
+            radii=np.full(n * n_l, 0.015)).partition([n_l] * n))
+    prox = tr["proximity"]
+    rec.send_columns("/behaviour/proximity", indexes=idx,
+                     columns=rr.Scalars.columns(scalars=prox))
+    rec.send_columns("/arena/robot/ir", indexes=idx, columns=rr.Points2D.columns(
+        colors=_activity_colors(prox / 1023.0, (70, 70, 70), (255, 30, 30))).partition([8] * n))
+    if spec.uses_light:
+        light = tr["light"]
+        rec.send_columns("/behaviour/light", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=light))
+        rec.send_columns("/arena/robot/ls", indexes=idx, columns=rr.Points2D.columns(
+            colors=_activity_colors((500.0 - light) / 450.0, (120, 100, 0), (255, 230, 0))
+        ).partition([8] * n))
+    # motor signals and rewards belong to steps 1..n-1 (the step they produced)
+    idx1 = [rr.TimeColumn("step", sequence=steps[1:]),
+            rr.TimeColumn("sim_time", duration=steps[1:] * dt)]
+    if n > 1:
+        rec.send_columns("/behaviour/motors", indexes=idx1,
+                         columns=rr.Scalars.columns(scalars=tr["motors"]))
+        rec.send_columns("/behaviour/reward", indexes=idx1,
+                         columns=rr.Scalars.columns(scalars=tr["reward"]))
+
+
+def _quat(yaw: np.ndarray) -> np.ndarray:
+    """Rotations about +z as Rerun's xyzw quaternions."""
+    yaw = np.asarray(yaw, dtype=float)
+    z = np.zeros_like(yaw)
+    return np.column_stack([z, z, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+# -- layout ----------------------------------------------------------------------------------
+
+def _plot(name: str, origin: str, contents: Any = "$origin/**", window: Any = None) -> Any:
+    """A time-series view with its own x axis (Rerun links them all by default, which would
+    squeeze the statistics into the behaviour plots' window)."""
+    import rerun.blueprint as rrb
+
+    if window is None:  # the whole timeline
+        shown = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                              end=rrb.TimeRangeBoundary.infinite())
+    else:
+        shown = window.range
+    return rrb.TimeSeriesView(name=name, origin=origin, contents=contents,
+                              axis_x=rrb.TimeAxis(link="Independent", view_range=shown),
+                              time_ranges=[window] if window is not None else None)
+
+
+def default_blueprint(spec: TaskSpec, index: str = "generation") -> Any:
+    """Arena, network and summary on top, the behaviour (and for evolution the statistics)
+    below; the time panel on the step timeline, where every view has data."""
+    import rerun.blueprint as rrb
+    from rerun.blueprint import archetypes as rba
+
+    half = float(spec.arena.get("size", 1.0)) / 2 + float(spec.arena.get("wall_thickness", 0.02))
+    pad = half * 1.04
+    # origin "/" so that the flip logged at /arena applies (a view's origin is its own frame)
+    arena = rrb.Spatial2DView(name="arena", origin="/", contents=["/arena/**"],
+                              visual_bounds=rrb.VisualBounds2D(x_range=[-pad, pad],
+                                                               y_range=[-pad, pad]))
+    g_pad = 1.38 * GRAPH_SCALE
+    no_forces = {"force_link": rba.ForceLink(enabled=False),
+                 "force_many_body": rba.ForceManyBody(enabled=False),
+                 "force_position": rba.ForcePosition(enabled=False),
+                 "force_collision_radius": rba.ForceCollisionRadius(enabled=False),
+                 "force_center": rba.ForceCenter(enabled=False)}
+    graph = rrb.GraphView(name="network (graph)", origin="/network",
+                          visual_bounds=rrb.VisualBounds2D(x_range=[-g_pad, g_pad],
+                                                           y_range=[-g_pad, g_pad]), **no_forces)
+    drawing = rrb.Spatial2DView(name="network (weights)", origin="/network_drawing")
+    window = rrb.VisibleTimeRange("step", start=rrb.TimeRangeBoundary.cursor_relative(
+        seq=-spec.steps), end=rrb.TimeRangeBoundary.cursor_relative(seq=0))
+    behaviour = [_plot("proximity (step)", "/behaviour/proximity", window=window)]
+    if spec.uses_light:
+        behaviour.append(_plot("light (step)", "/behaviour/light", window=window))
+    behaviour.append(_plot("motors (step)", "/behaviour/motors", window=window))
+    if index == "generation":
+        side = rrb.Vertical(
+            rrb.TextDocumentView(name="summary", origin="/summary"),
+            _plot("fitness", "/evolution/fitness"),
+            _plot("network size", "/evolution/size"),
+            row_shares=[1.6, 1, 1])
+        bottom = rrb.Horizontal(
+            *behaviour,
+            _plot("evaluations / s", "/evolution", ["/evolution/evals_per_s"]),
+            _plot("population", "/evolution", ["/evolution/population"]))
+    else:
+        side = rrb.Vertical(rrb.TextDocumentView(name="summary", origin="/summary"),
+                            _plot("fitness per start", "/replay"), row_shares=[2, 1])
+        bottom = rrb.Horizontal(*behaviour, _plot("reward (step)", "/behaviour/reward",
+                                                  window=window))
+    return rrb.Blueprint(
+        rrb.Vertical(rrb.Horizontal(arena, graph, drawing, side, column_shares=[1, 1, 1, 1]),
+                     bottom, row_shares=[3, 2]),
+        rrb.TimePanel(timeline="step", state="collapsed"),
+        collapse_panels=True)
+

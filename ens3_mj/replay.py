@@ -1,0 +1,247 @@
+"""`python -m ens3_mj.replay RUN_DIR [key=value ...]`: record an evolved genome's behaviour.
+
+    python -m ens3_mj.replay runs/obs3                          # best.json, as evolution saw it
+    python -m ens3_mj.replay runs/obs3 generation=150 starts=5  # genomes/gen_0150.json, 5 starts
+    python -m ens3_mj.replay runs/obs3 task=obstacle_test starts=8 out=gen.rrd   # generalisation
+
+Keys:
+  generation=N   replay genomes/gen_NNNN.json (default: best.json, the best overall)
+  task=NAME      run it in another task's arena (default: the run's own task); the robot
+                 settings stay the run's, the episode length too unless steps= is given
+  seed=S         episode seed of the first start (default: the seed that generation was
+                 evaluated with, so start 0 repeats what evolution saw)
+  starts=K       K episodes with seeds S, S+1, ..., S+K-1, i.e. K different start poses
+  steps=T        control steps per episode (default: the run's)
+  out=FILE.rrd   where to write (default: RUN_DIR/replay_best.rrd or replay_gen_NNNN.rrd,
+                 with _TASK appended for another task)
+  spawn=true     also stream to a Rerun viewer started on this machine
+
+The recording has timelines `start` (episode number) and `step` / `sim_time` (the episodes laid
+end to end: start k begins at step k * (steps + 1)); see docs/rerun.md.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .config import TaskSpec, compose, to_dict
+from .errors import UserError, run_cli
+
+KEYS = ("generation", "task", "seed", "starts", "steps", "out", "spawn")
+PATH_COLORS = [(40, 120, 220), (228, 26, 28), (77, 175, 74), (152, 78, 163), (255, 127, 0),
+               (166, 86, 40), (247, 129, 191), (0, 160, 160)]
+
+
+@dataclass
+class ReplayArgs:
+    run_dir: Path
+    generation: int | None = None
+    task: str | None = None
+    seed: int | None = None
+    starts: int = 1
+    steps: int | None = None
+    out: Path | None = None
+    spawn: bool = False
+
+
+def _whole(key: str, value: str, minimum: int) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise UserError(f"{key}={value!r} must be a whole number >= {minimum}") from None
+    if n < minimum:
+        raise UserError(f"{key}={value!r} must be a whole number >= {minimum}")
+    return n
+
+
+def parse_args(argv: list[str]) -> ReplayArgs:
+    positional = [a for a in argv if "=" not in a]
+    if len(positional) != 1 or positional[0].startswith("-"):
+        raise UserError("usage: python -m ens3_mj.replay RUN_DIR [generation=N] [task=NAME] "
+                        "[seed=S] [starts=K] [steps=T] [out=FILE.rrd] [spawn=true]")
+    args = ReplayArgs(Path(positional[0]))
+    for a in argv:
+        if "=" not in a:
+            continue
+        key, value = a.split("=", 1)
+        if key not in KEYS:
+            raise UserError(f"unknown key {key!r}; use {', '.join(k + '=' for k in KEYS)}")
+        if key == "generation":
+            args.generation = _whole(key, value, 0)
+        elif key == "seed":
+            args.seed = _whole(key, value, 0)
+        elif key == "starts":
+            args.starts = _whole(key, value, 1)
+        elif key == "steps":
+            args.steps = _whole(key, value, 1)
+        elif key == "task":
+            args.task = value
+        elif key == "out":
+            if not value.endswith(".rrd"):
+                raise UserError(f"out={value!r} must name a .rrd file")
+            args.out = Path(value)
+        elif key == "spawn":
+            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise UserError(f"spawn={value!r} must be true or false")
+            args.spawn = value.lower() in ("true", "1", "yes")
+    return args
+
+
+def _history(run_dir: Path) -> dict[int, dict[str, str]]:
+    f = run_dir / "history.csv"
+    if not f.is_file():
+        return {}
+    with f.open(newline="") as fh:
+        return {int(r["generation"]): r for r in csv.DictReader(fh)}
+
+
+def _best_generation(run_dir: Path) -> int | None:
+    try:
+        return int(json.loads((run_dir / "checkpoint.json").read_text())["best"]["generation"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def locate_genome(args: ReplayArgs) -> tuple[Path, int | None]:
+    """The genome file to replay and the generation it comes from (None if unknown)."""
+    run = args.run_dir
+    if args.generation is None:
+        f = run / "best.json"
+        if not f.is_file():
+            raise UserError(f"{run} has no best.json yet; let the run finish a generation or "
+                            "pick one with generation=N")
+        return f, _best_generation(run)
+    f = run / "genomes" / f"gen_{args.generation:04d}.json"
+    if not f.is_file():
+        have = sorted(int(p.stem[4:]) for p in (run / "genomes").glob("gen_*.json")
+                      if p.stem[4:].isdigit())
+        held = f"it holds generations {have[0]}..{have[-1]}" if have else "it holds none yet"
+        raise UserError(f"{run} has no genome for generation {args.generation} "
+                        f"({f.name}); {held}")
+    return f, args.generation
+
+
+def replay_spec(cfg: dict[str, Any], args: ReplayArgs) -> TaskSpec:
+    """The run's task, or another task with the run's robot; the run's episode length unless
+    steps= overrides it."""
+    if args.task is None or args.task == cfg["task"]:
+        c = dict(cfg)
+    else:
+        c = to_dict(compose(args.task))
+        c["robot"] = cfg["robot"]
+        c["steps"] = cfg["steps"]
+    if args.steps is not None:
+        c["steps"] = args.steps
+    return TaskSpec.from_config(c)
+
+
+def main(argv: list[str]) -> int:
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(__doc__)
+        return 0
+    args = parse_args(argv)
+    from .evolve import RunDir
+
+    if not args.run_dir.is_dir():
+        what = "is not a directory" if args.run_dir.exists() else "does not exist"
+        raise UserError(f"run directory {args.run_dir} {what}; give a directory written by "
+                        "python -m ens3_mj.evolve")
+    cfg = RunDir(args.run_dir).load_config()
+    genome_file, generation = locate_genome(args)
+    from .ens3.genome import Genome
+
+    genome = Genome.load(genome_file)
+    spec = replay_spec(cfg, args)
+    if list(genome.inputs) != spec.input_labels:
+        raise UserError(f"{genome_file} has {genome.n_inputs} inputs but task={spec.name} feeds "
+                        f"{len(spec.input_labels)} ({'+'.join(spec.inputs)}); pick a task with "
+                        "the same sensors")
+    seed = args.seed
+    if seed is None:
+        row = _history(args.run_dir).get(generation) if generation is not None else None
+        seed = int(row["episode_seed"]) if row else int(cfg["seed"])
+    out = args.out
+    if out is None:
+        stem = "replay_best" if args.generation is None else f"replay_gen_{args.generation:04d}"
+        if spec.name != cfg["task"]:
+            stem += f"_{spec.name}"
+        out = args.run_dir / f"{stem}.rrd"
+    record(spec, genome, seed, args.starts, out, args.spawn,
+           source=f"{genome_file} (generation {generation if generation is not None else '?'})")
+    print(f"wrote {out}; open it with: rerun {out}", file=sys.stderr)
+    return 0
+
+
+def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None,
+           spawn: bool = False, source: str = "") -> list[Any]:
+    """Roll `genome` out from `starts` start poses (seeds seed, seed+1, ...) into a recording;
+    returns the RolloutResults."""
+    import numpy as np
+    import rerun as rr
+
+    from .evaluator import Rollout
+    from .recording import (
+        REPLAY_APP_ID,
+        close_stream,
+        default_blueprint,
+        log_episode,
+        log_network,
+        log_scene,
+        open_stream,
+        replay_line,
+    )
+
+    rec = open_stream(REPLAY_APP_ID, None, out, spawn=spawn,
+                      blueprint=default_blueprint(spec, "start"))
+    try:
+        rec.send_recording_name(f"replay {spec.name}")
+        log_scene(rec, spec)
+        log_network(rec, genome, static=True)
+        rec.log("/replay/fitness", rr.SeriesLines(names=["fitness"], colors=[(215, 50, 40)]),
+                static=True)
+        rollout = Rollout(spec)
+        stride = spec.steps + 1
+        dt = spec.robot.control_period
+        results, strips = [], []
+        lines = [f"### replay on {spec.name}", "", f"genome {source}: {genome.n_hidden} hidden, "
+                 f"{genome.n_synapses} synapses", "", "| start | seed | fitness | steps | end |",
+                 "|---|---|---|---|---|"]
+        for k in range(starts):
+            res = rollout.run(genome, seed + k, trace=True)
+            results.append(res)
+            log_episode(rec, spec, res, "start", k, k * stride)
+            rec.reset_time()
+            rec.set_time("start", sequence=k)
+            rec.set_time("step", sequence=k * stride)
+            rec.set_time("sim_time", duration=k * stride * dt)
+            rec.log("/replay/fitness", rr.Scalars(res.fitness))
+            rec.reset_time()
+            if res.trace:
+                strips.append(res.trace["pose"][:, :2])
+            end = "failed" if res.failed else ("collided" if res.collided else "ok")
+            lines.append(f"| {k} | {seed + k} | {res.fitness:.2f} | {res.steps} | {end} |")
+            print(f"start {k}: seed {seed + k}  fitness {res.fitness:9.2f}  steps {res.steps:5d}"
+                  f"  {end}", flush=True)
+        if strips:
+            rec.log("/arena/all_paths", rr.LineStrips2D(
+                strips, colors=[PATH_COLORS[k % len(PATH_COLORS)] for k in range(len(strips))],
+                radii=[0.0015], labels=[f"start {k}" for k in range(len(strips))],
+                show_labels=False), static=True)
+        fitness = np.array([r.fitness for r in results])
+        lines += ["", f"mean fitness {fitness.mean():.2f} over {starts} start(s)"]
+        if results:
+            lines += ["", replay_line(results[0], spec)]
+        rec.log("/summary", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
+                static=True)
+    finally:
+        close_stream(rec)
+    return results
+
+
+if __name__ == "__main__":
+    run_cli(main)

@@ -1,0 +1,294 @@
+"""The Rerun recording of a real (short) evolution, read back from the .rrd file."""
+
+from __future__ import annotations
+
+import csv
+import math
+import shutil
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ens3_mj import netdraw
+from ens3_mj.ens3.genome import Genome
+from ens3_mj.errors import UserError
+
+RUN_ARGS = ["task=obstacle", "generations=3", "population=6", "steps=150", "workers=1"]
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def _evolve(argv: list[str]) -> int:
+    from ens3_mj.evolve import main
+
+    return main(argv)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("rec") / "run"
+    assert _evolve([*RUN_ARGS, f"out={out}"]) == 0
+    return out
+
+
+def _history(run: Path) -> list[dict[str, str]]:
+    with (run / "history.csv").open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _chunks(path: Path) -> dict[str, list]:
+    """entity path -> record batches of its chunks (temporal and static)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = defaultdict(list)
+    for ch in RrdReader(str(path)).stream():
+        out[ch.entity_path].append(ch.to_record_batch())
+    return out
+
+
+def _rows(batches: list, column: str, index: str | None = None) -> list[tuple]:
+    """(index value, cell) of every row that has `column` (and `index`, when given)."""
+    rows = []
+    for rb in batches:
+        names = rb.schema.names
+        if column not in names or (index is not None and index not in names):
+            continue
+        cells = rb.column(column).to_pylist()
+        idx = rb.column(index).to_pylist() if index else [None] * len(cells)
+        rows += [(i, c) for i, c in zip(idx, cells, strict=True) if c is not None]
+    return sorted(rows, key=lambda r: (r[0] is None, r[0]))
+
+
+def test_best_fitness_per_generation_equals_history(run_dir: Path) -> None:
+    chunks = _chunks(run_dir / "recording.rrd")
+    logged = _rows(chunks["/evolution/fitness/best"], "Scalars:scalars", "generation")
+    hist = _history(run_dir)
+    assert [g for g, _ in logged] == [int(r["generation"]) for r in hist]
+    assert [v[0] for _, v in logged] == [float(r["best_fitness"]) for r in hist]
+    for name, col in (("mean", "mean_fitness"), ("median", "median_fitness"),
+                      ("population", "population")):
+        entity = f"/evolution/fitness/{name}" if name != "population" else "/evolution/population"
+        values = [v[0] for _, v in _rows(chunks[entity], "Scalars:scalars", "generation")]
+        assert values == [float(r[col]) for r in hist]
+    speed = [v[0] for _, v in _rows(chunks["/evolution/evals_per_s"], "Scalars:scalars",
+                                     "generation")]
+    assert len(speed) == len(hist) and all(s > 0 for s in speed)
+
+
+def test_graph_has_one_node_per_neuron_and_one_edge_per_synapse(run_dir: Path) -> None:
+    chunks = _chunks(run_dir / "recording.rrd")
+    nodes = _rows(chunks["/network/graph"], "GraphNodes:node_ids", "generation")
+    edges = _rows(chunks["/network/graph"], "GraphEdges:edges", "generation")
+    hist = _history(run_dir)
+    assert [g for g, _ in nodes] == [int(r["generation"]) for r in hist]
+    for (g, ids), (_, es), row in zip(nodes, edges, hist, strict=True):
+        genome = Genome.load(run_dir / "genomes" / f"gen_{g:04d}.json")
+        assert len(ids) == genome.n_inputs + genome.n_outputs + int(row["best_hidden"])
+        assert len(es) == int(row["best_synapses"]) == genome.n_synapses
+        assert sorted(int(i) for i in ids) == sorted(genome.neuron_ids)
+        assert {(int(e["first"]), int(e["second"])) for e in es} == set(genome.synapses)
+    beads = _rows(chunks["/network/weights"], "GraphNodes:labels", "generation")
+    assert [len(b) for _, b in beads] == [int(r["best_synapses"]) for r in hist]
+
+
+def test_replayed_path_has_a_point_per_step_plus_start(run_dir: Path) -> None:
+    from ens3_mj.config import TaskSpec
+    from ens3_mj.evaluator import Rollout
+    from ens3_mj.evolve import RunDir
+
+    chunks = _chunks(run_dir / "recording.rrd")
+    spec = TaskSpec.from_config(RunDir(run_dir).load_config())
+    rollout = Rollout(spec)
+    paths = _rows(chunks["/arena/path"], "LineStrips2D:strips", "generation")
+    hist = _history(run_dir)
+    assert [g for g, _ in paths] == [int(r["generation"]) for r in hist]  # replay_every=1
+    stride = spec.steps + 1
+    prox_steps = [s for s, _ in _rows(chunks["/behaviour/proximity"], "Scalars:scalars", "step")]
+    for (g, strips), row in zip(paths, hist, strict=True):
+        genome = Genome.load(run_dir / "genomes" / f"gen_{g:04d}.json")
+        replay = rollout.run(genome, int(row["episode_seed"]), trace=True)
+        assert len(strips) == 1 and len(strips[0]) == replay.steps + 1
+        assert np.allclose(strips[0], replay.trace["pose"][:, :2])
+        assert math.isclose(replay.fitness, float(row["best_task_fitness"]))
+        # the step timeline holds the same replay, from step g * (steps + 1) on
+        mine = [s for s in prox_steps if g * stride <= s < (g + 1) * stride]
+        assert mine == list(range(g * stride, g * stride + replay.steps + 1))
+
+
+def test_static_scene_blueprint_and_timelines(run_dir: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(run_dir / "recording.rrd"))
+    assert [r.application_id for r in reader.recordings()] == ["ens3-mj"]
+    assert reader.blueprints(), "the default blueprint travels in the file"
+    chunks = _chunks(run_dir / "recording.rrd")
+    walls = _rows(chunks["/arena/walls"], "LineStrips2D:strips")
+    assert len(walls) == 1 and len(walls[0][1]) == 2  # inner and outer square
+    obstacles = _rows(chunks["/arena/obstacles"], "LineStrips2D:strips")
+    assert len(obstacles[0][1]) == 5  # tasks/obstacle.yaml has five obstacles
+    assert _rows(chunks["/arena/robot/body"], "LineStrips2D:strips")
+    timelines = {n for batches in chunks.values() for rb in batches for n in rb.schema.names}
+    assert {"generation", "step", "sim_time"} <= timelines
+    assert "log_time" not in timelines  # recordings depend on the run, not the wall clock
+
+
+def test_rerun_cli_verifies_the_file(run_dir: Path) -> None:
+    r = subprocess.run([str(RERUN), "rrd", "verify", str(run_dir / "recording.rrd")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_resume_writes_a_part_with_the_same_recording_id(run_dir: Path, tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    assert _evolve([f"resume={run}", "generations=4"]) == 0
+    part = run / "recording_part2.rrd"
+    assert part.is_file()
+    first = RrdReader(str(run / "recording.rrd")).recordings()[0].recording_id
+    assert RrdReader(str(part)).recordings()[0].recording_id == first
+    logged = _rows(_chunks(part)["/evolution/fitness/best"], "Scalars:scalars", "generation")
+    row = _history(run)[3]
+    assert logged == [(3, [float(row["best_fitness"])])]
+    assert _rows(_chunks(part)["/arena/walls"], "LineStrips2D:strips"), "each part stands alone"
+
+
+def test_log_none_writes_no_recording(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert _evolve(["task=obstacle", "generations=1", "population=4", "steps=20", "workers=1",
+                    "log=none", f"out={out}"]) == 0
+    assert (out / "history.csv").is_file() and not list(out.glob("*.rrd"))
+
+
+def test_unreachable_viewer_is_a_quick_user_error(tmp_path: Path) -> None:
+    from ens3_mj.recording import open_stream
+
+    t0 = time.perf_counter()
+    with pytest.raises(UserError, match="no Rerun viewer"):
+        open_stream("ens3-mj-test", None, tmp_path / "x.rrd",
+                    connect="rerun+http://127.0.0.1:9/proxy")
+    assert time.perf_counter() - t0 < 5
+    with pytest.raises(UserError, match="not a Rerun URL"):
+        open_stream("ens3-mj-test", None, None, connect="http://localhost")
+
+
+def _replay(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ens3_mj.replay", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_replay_command_records_several_starts_in_another_arena(run_dir: Path,
+                                                                 tmp_path: Path) -> None:
+    out = tmp_path / "gen.rrd"
+    r = _replay(str(run_dir), "generation=1", "task=obstacle_test", "starts=2", "steps=40",
+                f"out={out}")
+    assert r.returncode == 0, r.stderr
+    assert out.is_file()
+    chunks = _chunks(out)
+    fitness = _rows(chunks["/replay/fitness"], "Scalars:scalars", "start")
+    assert [k for k, _ in fitness] == [0, 1]
+    paths = _rows(chunks["/arena/path"], "LineStrips2D:strips", "start")
+    assert len(paths) == 2 and all(len(p[1][0]) <= 41 for p in paths)
+    obstacles = _rows(chunks["/arena/obstacles"], "LineStrips2D:strips")
+    assert len(obstacles[0][1]) == 6  # obstacle_test's layout, not the training one
+    nodes = _rows(chunks["/network/graph"], "GraphNodes:node_ids")
+    genome = Genome.load(run_dir / "genomes" / "gen_0001.json")
+    assert len(nodes[0][1]) == len(genome.neuron_ids)
+    v = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True, timeout=60)
+    assert v.returncode == 0
+
+
+def test_replay_default_repeats_what_evolution_saw(run_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "best.rrd"
+    r = _replay(str(run_dir), f"out={out}")
+    assert r.returncode == 0, r.stderr
+    hist = _history(run_dir)
+    best = max(hist, key=lambda row: float(row["best_fitness"]))
+    logged = _rows(_chunks(out)["/replay/fitness"], "Scalars:scalars", "start")
+    assert logged[0][1][0] == pytest.approx(float(best["best_task_fitness"]))
+
+
+@pytest.mark.parametrize("args, words", [
+    (["{missing}"], "does not exist"),
+    (["{run}", "generation=99"], "no genome for generation 99"),
+    (["{run}", "generation=-1"], "generation="),
+    (["{run}", "task=light"], "inputs"),
+    (["{run}", "colour=red"], "unknown key"),
+    (["{empty}"], "config.yaml missing"),
+])
+def test_replay_bad_input_is_one_line_and_exit_2(run_dir: Path, tmp_path: Path,
+                                                 args: list[str], words: str) -> None:
+    (tmp_path / "empty").mkdir()
+    subs = {"missing": tmp_path / "nope", "run": run_dir, "empty": tmp_path / "empty"}
+    r = _replay(*[a.format(**subs) for a in args])
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], r.stderr
+
+
+def test_netdraw_places_inputs_by_sensor_and_draws_self_loops() -> None:
+    labels = [f"ir{i}" for i in range(8)] + [f"ls{i}" for i in range(8)]
+    g = Genome.initial(labels, ["motor_left", "motor_right"])
+    g.hidden = [18, 19]
+    g.bias.update({18: 0.5, 19: 0.0})
+    g.next_id = 20
+    g.synapses = {(0, 18): 2.0, (18, 18): 1.5, (18, 16): -1.0, (16, 18): 0.5, (10, 17): 0.1}
+    g.validate()
+    d = netdraw.draw(g)
+    pos = d.positions()
+    assert len(d.nodes) == 20 and len(d.edges) == 5
+    # drawing frame: front up, robot's left to the left
+    assert pos[0][0] < 0 and pos[5][0] > 0  # ir0 on the left, ir5 on the right
+    assert pos[2][1] > 0.9 and pos[3][1] > 0.9 and pos[2][0] < 0 < pos[3][0]  # front pair
+    assert pos[6][1] < -0.9 and pos[7][1] < -0.9 and pos[7][0] < 0 < pos[6][0]  # rear pair
+    assert math.hypot(*pos[8]) > math.hypot(*pos[0])  # light ring outside the proximity ring
+    assert pos[16][0] < 0 < pos[17][0]  # motor_left on the left
+    kinds = {n.id: n.kind for n in d.nodes}
+    assert kinds[0] == "proximity" and kinds[8] == "light" and kinds[16] == "output"
+    assert kinds[18] == "hidden" and len({n.color for n in d.nodes}) == 4
+    edges = {(e.source, e.target): e for e in d.edges}
+    loop = edges[(18, 18)]
+    assert loop.is_self_loop and len(loop.points) > 10
+    assert edges[(18, 16)].color == netdraw.INHIBITORY
+    assert edges[(0, 18)].color == netdraw.EXCITATORY
+    assert edges[(0, 18)].width > edges[(10, 17)].width
+    # a reciprocal pair is drawn side by side, not on top of each other
+    assert not np.allclose(edges[(18, 16)].points[::-1], edges[(16, 18)].points)
+
+
+def test_replay_every_n_and_a_replay_passed_in(tmp_path: Path) -> None:
+    from ens3_mj.config import TaskSpec, compose, to_dict
+    from ens3_mj.ens3.algorithm import ENS3
+    from ens3_mj.evaluator import Rollout
+    from ens3_mj.evolve import OUTPUTS, ens3_config, history_row
+    from ens3_mj.recording import make_recorder
+
+    out = tmp_path / "run"
+    assert _evolve(["task=obstacle", "generations=3", "population=4", "steps=30", "workers=1",
+                    "log.replay_every=2", f"out={out}"]) == 0
+    paths = _rows(_chunks(out / "recording.rrd")["/arena/path"], "LineStrips2D:strips",
+                  "generation")
+    assert [g for g, _ in paths] == [0, 2]
+    # the recorder replays on its own thread; a replay evolve passes in is recorded too
+    cfg = to_dict(compose("light", ["steps=30", "population=4", "log.replay_every=0"]))
+    spec = TaskSpec.from_config(cfg)
+    rec = make_recorder(cfg, spec, tmp_path / "direct")
+    assert rec.wants_replays is False
+    algo = ENS3(ens3_config(cfg), spec.input_labels, OUTPUTS, seed=1)
+    seed, genomes = algo.ask()
+    rollout = Rollout(spec)
+    result = algo.tell([rollout.run(g, seed).fitness for g in genomes])
+    replay = rollout.run(result.best_genome, seed, trace=True)
+    rec.log_generation(result, history_row(result), 0.5, replay)
+    rec.close()
+    chunks = _chunks(tmp_path / "direct" / "recording.rrd")
+    strips = _rows(chunks["/arena/path"], "LineStrips2D:strips", "generation")
+    assert len(strips) == 1 and len(strips[0][1][0]) == replay.steps + 1
+    light = _rows(chunks["/behaviour/light"], "Scalars:scalars", "step")
+    assert len(light) == replay.steps + 1 and len(light[0][1]) == 8
+    assert _rows(chunks["/arena/lamps"], "Points2D:positions")  # the light task's lamp
