@@ -240,8 +240,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
     from .recording import make_recorder
 
     generations = int(cfg["generations"])
-    evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
+    # the recorder first: a viewer that cannot be reached must fail before workers start
     recorder = make_recorder(cfg, spec, run.path, resumed=bool(history))
+    evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
     replayer = Rollout(spec) if recorder.wants_replays else None
     t_start = time.perf_counter()
     done_here = 0
