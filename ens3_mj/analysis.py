@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arenas import ROBOT_RADIUS, clearance
+from .arenas import ROBOT_RADIUS, clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import bistable_interval
@@ -31,8 +31,8 @@ def free_cells(arena: dict, cell: float = 0.05) -> np.ndarray:
     """Centres (k, 2) of the grid cells where the robot's centre fits."""
     half = float(arena.get("size", 1.0)) / 2
     centres = np.arange(-half + cell / 2, half, cell)
-    return np.array([(x, y) for x in centres for y in centres
-                     if clearance(arena, x, y) > ROBOT_RADIUS])
+    grid = np.array([(x, y) for x in centres for y in centres])
+    return grid[clearance_many(arena, grid) > ROBOT_RADIUS]
 
 
 def coverage(path_xy: np.ndarray, arena: dict, cell: float = 0.05) -> float:

@@ -79,25 +79,32 @@ def lamp_position(spec: dict[str, Any], index: int, t: float) -> np.ndarray:
     return np.array([lamp["pos"][0], lamp["pos"][1], z])
 
 
-def clearance(spec: dict[str, Any], x: float, y: float) -> float:
-    """Free distance (m) from the point (x, y) to the nearest wall or obstacle surface."""
+def clearance_many(spec: dict[str, Any], xy: np.ndarray) -> np.ndarray:
+    """Free distance (m) from each point of `xy` (n, 2) to the nearest wall or obstacle surface."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    x, y = xy[:, 0], xy[:, 1]
     half = float(spec.get("size", 1.0)) / 2
-    best = min(half - abs(x), half - abs(y))
+    best = np.minimum(half - np.abs(x), half - np.abs(y))
     for ob in spec.get("obstacles") or []:
         ox, oy = ob["pos"]
         if ob["shape"] == "cylinder":
-            d = math.hypot(x - ox, y - oy) - float(ob["radius"])
+            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
         else:
             yaw = math.radians(float(ob.get("yaw", 0.0)))
             c, s = math.cos(yaw), math.sin(yaw)
             lx = c * (x - ox) + s * (y - oy)
             ly = -s * (x - ox) + c * (y - oy)
             hx, hy = ob["size"]
-            qx, qy = abs(lx) - hx, abs(ly) - hy
-            outside = math.hypot(max(qx, 0.0), max(qy, 0.0))
-            d = outside + min(max(qx, qy), 0.0)
-        best = min(best, d)
+            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
+            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
+                np.maximum(qx, qy), 0.0)
+        best = np.minimum(best, d)
     return best
+
+
+def clearance(spec: dict[str, Any], x: float, y: float) -> float:
+    """Free distance (m) from the point (x, y) to the nearest wall or obstacle surface."""
+    return float(clearance_many(spec, np.array([[x, y]]))[0])
 
 
 def sample_start_pose(spec: dict[str, Any], rng: np.random.Generator,

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import netdraw
-from .arenas import ROBOT_RADIUS, lamp_position
+from .arenas import ROBOT_RADIUS, clearance_many, lamp_position
 from .config import TaskSpec
 from .errors import UserError
 
@@ -476,33 +476,10 @@ def log_network(rec: rr.RecordingStream, genome: Genome, static: bool = False) -
 
 # -- one replayed episode --------------------------------------------------------------------
 
-def clearance(arena: dict[str, Any], xy: np.ndarray) -> np.ndarray:
-    """Free distance (m) from each point of `xy` (n, 2) to the nearest wall or obstacle;
-    arenas.clearance for many points at once."""
-    x, y = xy[:, 0], xy[:, 1]
-    half = float(arena.get("size", 1.0)) / 2
-    best = np.minimum(half - np.abs(x), half - np.abs(y))
-    for ob in arena.get("obstacles") or []:
-        ox, oy = ob["pos"]
-        if ob["shape"] == "cylinder":
-            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
-        else:
-            yaw = math.radians(float(ob.get("yaw", 0.0)))
-            c, s = math.cos(yaw), math.sin(yaw)
-            lx = c * (x - ox) + s * (y - oy)
-            ly = -s * (x - ox) + c * (y - oy)
-            hx, hy = ob["size"]
-            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
-            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
-                np.maximum(qx, qy), 0.0)
-        best = np.minimum(best, d)
-    return best
-
-
 def collision_steps(spec: TaskSpec, pose: np.ndarray, collided: bool) -> np.ndarray:
     """Steps at which the robot comes into contact with a wall or obstacle (the first step of
     each contact), from the replayed path; the last step when the episode ended in one."""
-    touching = clearance(spec.arena, pose[:, :2]) < ROBOT_RADIUS + COLLISION_TOLERANCE
+    touching = clearance_many(spec.arena, pose[:, :2]) < ROBOT_RADIUS + COLLISION_TOLERANCE
     starts = np.flatnonzero(touching & ~np.concatenate([[False], touching[:-1]]))
     if collided and not starts.size:
         starts = np.array([len(pose) - 1])
