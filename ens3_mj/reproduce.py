@@ -343,6 +343,8 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
         lines.append("")
     for c in sorted(results):
         r = results[c]
+        if c not in s.claims:
+            r = {**r, "metric": r["metric"] + " (measured by an earlier call)"}
         verdict = {True: "**holds**", False: "**does not hold**", None: "measured"}[r["passed"]]
         lines += [f"## Claim {c}: {titles[c]} — {verdict}", "", f"Metric: {r['metric']}.", "",
                   table(r["rows"]), ""]
@@ -406,6 +408,9 @@ def main(argv: list[str]) -> int:
             light.append(run)
             timings[f"light seed {seed}"] = t
     results: dict[int, dict] = {}
+    cached = s.docs / "results.json"
+    if cached.is_file():  # claims measured by an earlier call on the same runs are kept
+        results = {int(k): v for k, v in json.loads(cached.read_text()).items()}
     funcs = {1: lambda: claim_1(obstacle, s), 2: lambda: claim_2(obstacle, s),
              3: lambda: claim_3(obstacle, s), 4: lambda: claim_4(light, s),
              5: lambda: claim_5(light, s), 6: lambda: claim_6(obstacle, light, s),
@@ -415,7 +420,10 @@ def main(argv: list[str]) -> int:
         results[c] = funcs[c]()
         print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr)
+    s.docs.mkdir(parents=True, exist_ok=True)
     made = figures(obstacle, light, s) if obstacle and light else []
+    if not made:
+        made = sorted(p.name for p in s.docs.glob("fig*.png"))
     write_report(s, results, timings, made)
     print(f"wrote {s.report}", file=sys.stderr)
     return 0
