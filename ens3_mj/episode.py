@@ -12,18 +12,29 @@ either (a test checks it step by step). The order within a control step is:
 Randomness: an episode seed gives, through numpy SeedSequence, independent streams for the
 start pose, the proximity noise and the light noise, drawn up front for the whole episode, so
 skipping light sensing (obstacle task) leaves every other number unchanged.
+
+Readings go through the batch functions of `ens3_mj.sensors` (here with a batch of one), the
+very code the lockstep evaluator runs over many robots, so both give the same numbers.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from .arenas import lamp_position, sample_start_pose
 from .config import TaskSpec
-from .sensors import NoiseLevels, SensorSuite
+from .sensors import (
+    DataViews,
+    NoiseLevels,
+    SensorSuite,
+    light_noise,
+    proximity_noise,
+    proximity_readings,
+)
 
 ROBOT = "khepera/"
 
@@ -31,6 +42,16 @@ ROBOT = "khepera/"
 def episode_seed(env_seed: int) -> int:
     """The episode seed the task draws for the first episode of `ens3_mj.load(task, env_seed)`."""
     return int(np.random.RandomState(env_seed).randint(2**31 - 1))
+
+
+@dataclass(frozen=True)
+class EpisodeDraws:
+    """Everything an episode seed decides, drawn up front: the start pose and the noise draws
+    (uniform in [-1, 1): proximity (steps + 1, 2, 8), light (steps + 1, 8); None if unused)."""
+
+    start_pose: tuple[float, float, float]
+    prox_noise: np.ndarray | None
+    light_noise: np.ndarray | None
 
 
 class Episode:
@@ -65,6 +86,8 @@ class Episode:
         obstacles = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
                      for n in self._obstacle_names()}
         self.is_obstacle = np.array([g in obstacles for g in range(model.ngeom)])
+        self._obstacle = self.is_obstacle.tolist()  # plain list: cheap per-contact lookups
+        self._views: tuple[mujoco.MjData, DataViews] | None = None
         self.lamp_mocap = -1
         if self.n_lamps and arena.get("lamp_motion") is not None:
             lamp0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "lamp0")
@@ -88,26 +111,44 @@ class Episode:
         return names
 
     # -- reset ---------------------------------------------------------------------------
-    def reset(self, data: mujoco.MjData, seed: int) -> None:
-        """Start the episode `seed` on freshly reset `data` (mj_resetData already applied)."""
+    def draws(self, seed: int) -> EpisodeDraws:
+        """The start pose and noise of episode `seed` (a pure function of the seed)."""
         pose_ss, prox_ss, light_ss = np.random.SeedSequence(seed).spawn(3)
         x, y, yaw = sample_start_pose(self.spec.arena, np.random.default_rng(pose_ss))
         n = self.spec.steps + 1
+        prox = light = None
         if self.noise:
-            self._prox_noise = np.random.default_rng(prox_ss).uniform(-1.0, 1.0, (n, 2, 8))
-            self._light_noise = (np.random.default_rng(light_ss).uniform(-1.0, 1.0, (n, 8))
-                                 if self.sense_light else None)
+            prox = np.random.default_rng(prox_ss).uniform(-1.0, 1.0, (n, 2, 8))
+            if self.sense_light:
+                light = np.random.default_rng(light_ss).uniform(-1.0, 1.0, (n, 8))
+        return EpisodeDraws((x, y, yaw), prox, light)
+
+    def start(self, data: mujoco.MjData, pose: tuple[float, float, float]) -> None:
+        """Put the robot at its start pose on freshly reset `data`, lamps at t = 0, forward."""
+        x, y, yaw = pose
         a = self.qpos_adr
         data.qpos[a:a + 3] = (x, y, 0.0)
         data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        self.start_pose = (x, y, yaw)
+        if self.lamp_mocap >= 0:
+            data.mocap_pos[self.lamp_mocap] = self.lamp_position(0)
+        mujoco.mj_forward(self.model, data)
+
+    def lamp_position(self, t: int) -> np.ndarray:
+        """Where the moving lamp is put for control step `t` (it moves in `act`)."""
+        return lamp_position(self.spec.arena, 0, t * self.dt)
+
+    def reset(self, data: mujoco.MjData, seed: int) -> None:
+        """Start the episode `seed` on freshly reset `data` (mj_resetData already applied)."""
+        draws = self.draws(seed)
+        self._prox_noise = draws.prox_noise
+        self._light_noise = draws.light_noise
+        self.start_pose = draws.start_pose
         self.t = 0
         self.motors = np.zeros(2)
         self.collided = False
         self.reward = 0.0
         self.fitness = 0.0
-        self._move_lamps(data)
-        mujoco.mj_forward(self.model, data)
+        self.start(data, draws.start_pose)
         self._read(data)
 
     # -- one control step -------------------------------------------------------------------
@@ -145,24 +186,37 @@ class Episode:
         self.sense(data)
 
     # -- helpers -----------------------------------------------------------------------------
+    def views(self, data: mujoco.MjData) -> DataViews:
+        """Views of `data` that sensing reads, taken once per MjData."""
+        if self._views is None or self._views[0] is not data:
+            self._views = (data, self.sensors.views(data))
+        return self._views[1]
+
     def _read(self, data: mujoco.MjData) -> None:
         t = self.t
+        v = self.views(data)
         self.sensors.read_rays(data)
-        self.proximity = self.sensors.proximity(
-            data, self._prox_noise[t] if self.noise else None, self.levels)
+        if self.noise:
+            gain, offset = proximity_noise(self._prox_noise[t], self.levels)
+            self.proximity = proximity_readings(v.rays[None], gain, offset)[0]
+        else:
+            self.proximity = proximity_readings(v.rays[None])[0]
         if self.sense_light:
-            self.light = self.sensors.light(
-                data, self._light_noise[t] if self.noise else None, self.levels)
+            gain = light_noise(self._light_noise[t], self.levels)[None] if self.noise else None
+            self.light = self.sensors.light_batch([data], v.sites[None], v.xmat[None],
+                                                  v.lamps[None], gain)[0]
 
     def _collision(self, data: mujoco.MjData) -> bool:
         # The robot is the only moving body (lamps do not collide), so any contact that
         # involves a wall or obstacle geom is the robot touching it.
-        n = data.ncon
-        return bool(n) and bool(self.is_obstacle[data.contact.geom[:n]].any())
+        if not data.ncon:
+            return False
+        obstacle = self._obstacle
+        return any(obstacle[a] or obstacle[b] for a, b in data.contact.geom.tolist())
 
     def _move_lamps(self, data: mujoco.MjData) -> None:
         if self.lamp_mocap >= 0:
-            data.mocap_pos[self.lamp_mocap] = lamp_position(self.spec.arena, 0, self.t * self.dt)
+            data.mocap_pos[self.lamp_mocap] = self.lamp_position(self.t)
 
     def place(self, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
         """Put the robot at (x, y, yaw) at rest and read the sensors (calibration, tests)."""

@@ -1,13 +1,27 @@
 """Fast, exact evaluation: raw-MuJoCo rollouts identical to the dm_control tasks, in parallel.
 
-`Rollout` compiles the task's MJCF once (the very model the composer task builds) and steps a
-raw MjData through `Episode`, the same per-step code the composer task runs, so a genome's
-trajectory, readings and fitness equal those of stepping `ens3_mj.load(task, seed)`.
+`Lockstep` compiles the task's MJCF once (the very model the composer task builds) and steps a
+batch of episodes together, one MjData each: the physics per episode in C, then the sensor
+post-processing of the whole batch as numpy operations, then one matrix-vector product per
+network. Every number a rollout computes is elementwise over the batch or per episode, with
+the same operations in the same order as `Episode` (which the composer task runs), so a
+genome's trajectory, readings and fitness equal those of stepping `ens3_mj.load(task, seed)`,
+bit for bit, whatever the batch holds (tests/test_evaluator.py checks it step by step).
 
-`make_evaluator(spec, workers, kind)` gives an object with `evaluate(genomes, seed)`:
-`LocalEvaluator` (this process), `PoolEvaluator` (persistent worker processes, each building
-the model once; genomes travel as JSON dicts) or `RayEvaluator` (Ray actors). Results depend
-only on (genome, seed), never on the worker count or the order of completion.
+Per control step and episode, the C work is `mj_step2` + `mj_step(substeps - 1)` + `mj_step1`
+(with sensors enabled, so the rangefinders are cast at the new pose). That equals
+`mj_step(substeps)` + `mj_kinematics` + `mj_sensorPos` of `Episode.step` exactly (`mj_step`
+is `mj_step1` + `mj_step2`), without computing the kinematics twice.
+
+`make_evaluator(spec, workers, kind)` gives an object with `evaluate(genomes, seed)` (and
+`run`, the same with steps and collision per genome): `LocalEvaluator` (this process, one
+batch), `PoolEvaluator` (persistent worker processes, each building the model once and
+stepping its share of the genomes, sent as JSON dicts, as one batch) or `RayEvaluator` (Ray
+actors). Results depend only on (genome, seed), never on the worker count, the batch size or the
+order of completion; they come back in the order of the genomes.
+
+A model's `opt.disableflags` is toggled around the sensing call, so one MjModel must not be
+stepped from two threads at once (each process and each SimRobot has its own).
 """
 
 from __future__ import annotations
@@ -16,10 +30,11 @@ import logging
 import math
 import multiprocessing as mp
 import os
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+import resource
+from collections import deque
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
 
 import mujoco
 import numpy as np
@@ -28,9 +43,30 @@ from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network
 from .episode import Episode, episode_seed
-from .sensors import scale_light, scale_proximity
+from .sensors import (
+    LIGHT_BRIGHT,
+    LIGHT_DARK,
+    N_RAYS,
+    N_SENSORS,
+    PROX_MAX,
+    light_noise,
+    proximity_noise,
+    proximity_readings,
+    scale_light,
+    scale_proximity,
+)
 
 log = logging.getLogger(__name__)
+
+#: Episodes stepped together in one process. Larger batches spread the fixed cost of each
+#: numpy call over more episodes; see BENCHMARKS.md for the measurement behind the value.
+DEFAULT_SLOTS = 64
+#: Test hook (environment variable naming a file): a worker that finds the file when jobs
+#: arrive deletes it and dies (os._exit), once; see `_die_if_asked`.
+DIE_ENV = "ENS3_MJ_TEST_WORKER_DIE_FILE"
+_UNSTABLE = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+             int(mujoco.mjtWarning.mjWARN_BADQACC))
+_SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 def compile_model(spec: TaskSpec) -> mujoco.MjModel:
@@ -68,48 +104,433 @@ class RolloutResult:
     trace: dict[str, np.ndarray] = field(default_factory=dict)
 
 
+def _warn_failed(result: RolloutResult, seed: int) -> None:
+    log.warning("rollout went numerically unstable at step %d (seed %d); scored as failed "
+                "(fitness %g)", result.steps, seed, result.fitness)
+
+
+# -- the lockstep engine -----------------------------------------------------------------------
+
+@dataclass
+class _Job:
+    key: Hashable
+    genome: Genome
+    seed: int
+    trace: bool
+
+
+class _Slot:
+    """One MjData of the batch, its cached array views and the episode running on it."""
+
+    __slots__ = ("data", "rays", "sites", "xmat", "lamps", "ctrl", "qpos", "warning", "mocap",
+                 "job", "wb", "x", "a", "n1", "nn", "collided", "failed", "start_pose", "rec",
+                 "deadline")
+
+    def __init__(self, engine: Lockstep) -> None:
+        m, ep = engine.model, engine.episode
+        self.data = d = mujoco.MjData(m)
+        v = ep.sensors.views(d)
+        self.rays, self.sites, self.xmat, self.lamps = v.rays, v.sites, v.xmat, v.lamps
+        self.ctrl = d.ctrl
+        self.qpos = d.qpos
+        self.warning = d.warning.number  # a live view, as dm_control's Physics keeps it
+        self.mocap = d.mocap_pos[ep.lamp_mocap] if ep.lamp_mocap >= 0 else None
+        self.job: _Job | None = None
+        self.wb = np.zeros((0, 0))
+        self.x = self.a = np.zeros(0)
+        self.n1 = self.nn = 0
+        self.collided = False
+        self.failed = False
+        self.start_pose = (0.0, 0.0, 0.0)
+        self.rec: dict[str, list] | None = None
+        self.deadline = 0
+
+
+class Lockstep:
+    """Roll out many genomes on one compiled model, `slots` episodes stepped together.
+
+    `run(genomes, seed)` evaluates a list; `submit` + `step` feed it incrementally (the pool
+    workers do, so that a freed slot takes the next genome at once). Each slot's numbers
+    depend only on its own genome and seed.
+    """
+
+    def __init__(self, spec: TaskSpec, model: mujoco.MjModel | None = None, noise: bool = True,
+                 slots: int = DEFAULT_SLOTS) -> None:
+        self.spec = spec
+        self.model = compile_model(spec) if model is None else model
+        self.noise = noise
+        self.capacity = max(1, int(slots))
+        self.episode = ep = Episode(spec, self.model, noise=noise)
+        self.sense_light = ep.sense_light
+        self.n_in = len(spec.input_labels)
+        self.pending: deque[_Job] = deque()
+        self.slots: list[_Slot] = []
+        self.active: list[int] = []
+        self.free: list[int] = []
+        self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
+        self._seeds: dict[int, int] = {}  # seed -> active slots running it
+        self._width = 1  # widest network (non-input neurons) among the active slots
+        self._clock = 0  # control steps taken by this engine
+        self._deadline: dict[int, list[int]] = {}  # clock -> slots whose episode ends then
+        self._tracing = 0  # active slots recording a trace
+        self._lamp_table = ([ep.lamp_position(t) for t in range(spec.steps + 1)]
+                            if ep.lamp_mocap >= 0 else [])
+        self._resize(0, 2)
+        self.free.append(self._new_slot())
+
+    # -- batch arrays ------------------------------------------------------------------------
+    def _resize(self, rows: int, width_non: int) -> None:
+        """Batch arrays for `rows` slots and networks of up to `width_non` non-input neurons,
+        keeping what the slots in use hold (rare: a new slot or a bigger network)."""
+        n_in = self.n_in
+        old = getattr(self, "_S", None)
+        arrays = {
+            "_S": np.zeros((rows, 1 + n_in + width_non)),  # rows [1, inputs, outputs, hidden]
+            "_A": np.zeros((rows, width_non)),  # activations of the non-input neurons
+            "_prox": np.zeros((rows, N_SENSORS)),
+            "_light": np.full((rows, N_SENSORS), LIGHT_DARK),
+            "_t": np.zeros(rows, dtype=np.int64),
+            "_on": np.zeros(rows, dtype=np.int64),  # 1 while a slot runs an episode
+            "_fitness": np.zeros(rows),
+            "_rays": np.zeros((rows, N_RAYS)),
+        }
+        arrays["_S"][:, 0] = 1.0
+        if old is not None:
+            for name, new in arrays.items():
+                prev = getattr(self, name)
+                r = min(rows, prev.shape[0])
+                if new.ndim == 1:
+                    new[:r] = prev[:r]
+                else:
+                    c = min(new.shape[1], prev.shape[1])
+                    new[:r, :c] = prev[:r, :c]
+        for name, new in arrays.items():
+            setattr(self, name, new)
+        for i, slot in enumerate(self.slots):
+            self._bind(slot, i)
+
+    def _bind(self, s: _Slot, i: int) -> None:
+        s.x = self._S[i, :s.n1]
+        s.a = self._A[i, :s.nn]
+
+    def _new_slot(self) -> int:
+        self.slots.append(_Slot(self))
+        self._ray_views = [s.rays for s in self.slots]
+        self._resize(len(self.slots), self._A.shape[1])
+        return len(self.slots) - 1
+
+    # -- per-seed tables -----------------------------------------------------------------
+    def _seed_tables(self, seed: int) -> tuple:
+        """Start pose and noise gains of the first episode of `ens3_mj.load(task, seed)` (the
+        episode seed is `episode_seed(seed)`), computed once per seed."""
+        if seed not in self._tables:
+            if len(self._tables) >= 4:
+                in_use = {s.job.seed for s in self.slots if s.job is not None}
+                for k in [k for k in self._tables if k not in in_use]:
+                    del self._tables[k]
+            draws = self.episode.draws(episode_seed(seed))
+            lv = self.episode.levels
+            if draws.prox_noise is not None:
+                gain, offset = proximity_noise(draws.prox_noise, lv)
+            else:
+                gain = offset = None
+            lgain = light_noise(draws.light_noise, lv) if draws.light_noise is not None else None
+            self._tables[seed] = (draws.start_pose, gain, offset, lgain)
+        return self._tables[seed]
+
+    # -- feeding -------------------------------------------------------------------------
+    def submit(self, key: Hashable, genome: Genome, seed: int, trace: bool = False) -> None:
+        """Queue one episode of `genome` from the first episode of `ens3_mj.load(task, seed)`."""
+        self.pending.append(_Job(key, genome, int(seed), bool(trace)))
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.active or self.pending)
+
+    def run(self, genomes: Sequence[Genome], seed: int, trace: bool = False
+            ) -> list[RolloutResult]:
+        """Evaluate `genomes` on seed `seed`; results in the order of `genomes`."""
+        for i, g in enumerate(genomes):
+            self.submit(i, g, seed, trace)
+        out: list[RolloutResult | None] = [None] * len(genomes)
+        while self.busy:
+            for key, res in self.step():
+                out[key] = res  # type: ignore[index]
+        return out  # type: ignore[return-value]
+
+    def _fill(self) -> None:
+        if not self.pending:
+            return
+        while self.pending and (self.free or len(self.slots) < self.capacity):
+            i = self.free.pop() if self.free else self._new_slot()
+            try:
+                self._load(i, self.pending.popleft())
+            except BaseException:
+                self.free.append(i)  # e.g. a genome that does not fit the task
+                raise
+        self.active.sort()
+        self._update_width()
+
+    def _load(self, i: int, job: _Job) -> None:
+        """Start `job` on slot `i`: network, reset, start pose, first readings."""
+        s = self.slots[i]
+        net = Network(job.genome)
+        # [theta | W], the very matrix Network.step multiplies with [1, o(t)]
+        s.wb = np.ascontiguousarray(np.concatenate((net.theta[:, None], net.W), axis=1))
+        s.nn = net.n_neurons - net.n_inputs
+        s.n1 = net.n_neurons + 1
+        if net.n_inputs != self.n_in or net.n_outputs != 2:
+            raise ValueError(f"genome has {net.n_inputs} inputs and {net.n_outputs} outputs; "
+                             f"task {self.spec.name} needs {self.n_in} and 2")
+        if s.nn > self._A.shape[1]:
+            self._resize(len(self.slots), s.nn)
+        self._S[i, 1:] = 0.0
+        self._bind(s, i)
+        pose, gain, offset, lgain = self._seed_tables(job.seed)
+        d, ep = s.data, self.episode
+        mujoco.mj_resetData(self.model, d)
+        ep.start(d, pose)
+        ep.sensors.read_rays(d)
+        if gain is not None:
+            self._prox[i] = proximity_readings(s.rays[None], gain[0], offset[0])[0]
+        else:
+            self._prox[i] = proximity_readings(s.rays[None])[0]
+        if self.sense_light:
+            lg = lgain[0][None] if lgain is not None else None
+            self._light[i] = ep.sensors.light_batch([d], s.sites[None], s.xmat[None],
+                                                    s.lamps[None], lg)[0]
+        else:
+            self._light[i] = LIGHT_DARK
+        self._t[i] = 0
+        self._on[i] = 1
+        self._fitness[i] = 0.0
+        self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
+        s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
+        s.deadline = self._clock + self.spec.steps
+        self._deadline.setdefault(s.deadline, []).append(i)
+        s.rec = None
+        if job.trace:
+            self._tracing += 1
+            s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
+                     "light": [self._light[i].copy()], "motors": [], "reward": [],
+                     "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)]}
+        self.active.append(i)
+
+    # -- one control step of every active episode --------------------------------------------
+    def step(self) -> list[tuple[Hashable, RolloutResult]]:
+        """Advance every active episode one control step; return the episodes that ended."""
+        self._fill()
+        act = self.active
+        if not act:
+            return []
+        spec, ep, m = self.spec, self.episode, self.model
+        slots = self.slots
+        S = self._S
+        # network inputs of the whole batch, then one W @ [1, o] per network (as Network.step)
+        col = 1
+        for group in spec.inputs:
+            if group == "proximity":
+                np.divide(self._prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
+            else:
+                x = (LIGHT_DARK - self._light) / (LIGHT_DARK - LIGHT_BRIGHT)
+                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
+            col += N_SENSORS
+        dot = np.dot
+        for i in act:
+            s = slots[i]
+            dot(s.wb, s.x, out=s.a)
+        w = self._width
+        c0 = 1 + self.n_in
+        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+        # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
+        # wheel speeds, lamps
+        motors = S[:, c0:c0 + 2]
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        speeds = speed.tolist()
+        if self._lamp_table:
+            tl = self._t.tolist()
+            for i in act:
+                slots[i].mocap[:] = self._lamp_table[tl[i]]
+        step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
+        more = ep.substeps - 1
+        obstacle = ep._obstacle
+        ended: list[int] = []
+        term = spec.terminate_on_collision
+        for i in act:
+            s = slots[i]
+            d = s.data
+            c = s.ctrl
+            c[0], c[1] = speeds[i]
+            try:
+                step2(m, d)
+                if more:
+                    step(m, d, more)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+            # contacts of the last substep; a floor contact has the floor (a plane, the lowest
+            # geom type) as geom1, so only contacts without it need the full check
+            if not s.collided and d.ncon:
+                con = d.contact
+                if any(con.geom1.tolist()):
+                    s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+                    if s.collided and term:
+                        ended.append(i)
+        # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
+        opt = m.opt
+        flags = opt.disableflags
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in act:
+                s = slots[i]
+                try:
+                    step1(m, s.data)
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                w = s.warning
+                if s.failed or w[3] or w[4] or w[5] or not math.isfinite(s.qpos[0]):
+                    s.failed = True
+                    ended.append(i)
+        finally:
+            opt.disableflags = flags
+        t = self._t
+        t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        one_seed = len(self._seeds) == 1
+        lgain = None
+        if one_seed:
+            _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
+            if gain is not None:
+                self._prox = proximity_readings(self._rays, gain[t], offset[t])
+            else:
+                self._prox = proximity_readings(self._rays)
+        else:  # mixed seeds (incremental feeding): per-slot gains
+            self._prox = self._prox_mixed(act)
+        if self.sense_light:
+            self._sense_light(act, lgain)
+        m0, m1 = motors[:, 0], motors[:, 1]
+        if ep.light_task:
+            light = self._light
+            big = np.abs(m0) + np.abs(m1)
+            dm = np.abs(np.abs(m0) - np.abs(m1))
+            p_ls = np.minimum(np.maximum((light.min(axis=1) - 50.0) / 450.0, 0.0), 1.0)
+            reward = ep.alpha * big + ep.beta * (1.0 - dm) + ep.gamma * (1.0 - p_ls)
+        else:
+            reward = m0 + m1
+        self._fitness += reward
+        if self._tracing:
+            for i in act:
+                if slots[i].rec is not None:
+                    self._record(slots[i], i, motors[i], reward[i])
+        if not ended:
+            return []
+        done: list[tuple[Hashable, RolloutResult]] = []
+        for i in sorted(set(ended)):
+            s = slots[i]
+            if s.job is None:
+                continue
+            done.append((s.job.key, self._result(s, i)))
+            self._release(s, i)
+            self.free.append(i)
+        gone = set(ended)
+        self.active = [i for i in act if i not in gone]
+        self._update_width()
+        return done
+
+    def _release(self, s: _Slot, i: int) -> None:
+        """Free slot `i` (`s`) of a finished episode."""
+        seed = s.job.seed
+        n = self._seeds[seed] - 1
+        if n:
+            self._seeds[seed] = n
+        else:
+            del self._seeds[seed]
+        ends = self._deadline.get(s.deadline)
+        if ends is not None and i in ends:
+            ends.remove(i)
+        if s.rec is not None:
+            self._tracing -= 1
+        s.job, s.rec = None, None
+        self._t[i] = 0
+        self._on[i] = 0
+
+    def _update_width(self) -> None:
+        """Widest network among the active slots: tanh runs over that many columns only."""
+        self._width = max((self.slots[i].nn for i in self.active), default=1)
+
+    def _prox_mixed(self, act: list[int]) -> np.ndarray:
+        out = proximity_readings(self._rays)
+        tl = self._t.tolist()
+        for i in act:
+            _, gain, offset, _ = self._tables[self.slots[i].job.seed]
+            if gain is not None:
+                out[i] = proximity_readings(self._rays[i:i + 1], gain[tl[i]], offset[tl[i]])[0]
+        return out
+
+    def _sense_light(self, act: list[int], lgain: np.ndarray | None) -> None:
+        slots = self.slots
+        sub = [slots[i] for i in act]
+        k = len(sub)
+        sites = np.concatenate([s.sites for s in sub]).reshape(k, -1, 3)
+        xmat = np.concatenate([s.xmat for s in sub]).reshape(k, -1, 9)
+        lamps = np.concatenate([s.lamps for s in sub]).reshape(k, -1, 3)
+        gain = None
+        if self.noise:
+            if lgain is not None:  # one seed for all
+                gain = lgain[self._t[act]]
+            else:
+                tl = self._t.tolist()
+                gain = np.stack([self._tables[s.job.seed][3][tl[i]]
+                                 for i, s in zip(act, sub, strict=True)])
+        self._light[act] = self.episode.sensors.light_batch([s.data for s in sub], sites, xmat,
+                                                            lamps, gain)
+
+    def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float) -> None:
+        ep, d, rec = self.episode, s.data, s.rec
+        rec["pose"].append(ep.pose(d))
+        rec["proximity"].append(self._prox[i].copy())
+        rec["light"].append(self._light[i].copy())
+        rec["motors"].append(motors.copy())
+        rec["reward"].append(reward)
+        rec["lamps"].append(ep.lamp_positions(d))
+        rec["odometry"].append(ep.odometry(d))
+
+    def _result(self, s: _Slot, i: int) -> RolloutResult:
+        steps = int(self._t[i])
+        if s.failed:
+            return RolloutResult(worst_fitness(self.spec), steps, s.collided, True, s.start_pose)
+        res = RolloutResult(float(self._fitness[i]), steps, s.collided, False, s.start_pose)
+        if s.rec is not None:
+            res.trace = {k: np.asarray(v, dtype=float) for k, v in s.rec.items()}
+        return res
+
+
+# -- single rollouts -------------------------------------------------------------------------
+
 class Rollout:
-    """Roll genomes out on one compiled model (one per process)."""
+    """Roll genomes out one at a time on one compiled model (replays, analysis, tests)."""
 
     def __init__(self, spec: TaskSpec, noise: bool = True, model: mujoco.MjModel | None = None):
         self.spec = spec
-        self.model = compile_model(spec) if model is None else model
-        self.data = mujoco.MjData(self.model)
-        self.episode = Episode(spec, self.model, noise=noise)
-        self._warn = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self.engine = Lockstep(spec, model=model, noise=noise, slots=1)
+        self.model = self.engine.model
+        self.episode = self.engine.episode
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MjData the rollouts run on (it holds the last rollout's final state)."""
+        return self.engine.slots[0].data
 
     def run(self, genome: Genome, seed: int, trace: bool = False) -> RolloutResult:
         """One episode of `genome` from the first episode of `ens3_mj.load(task, seed)`."""
-        m, d, ep, spec = self.model, self.data, self.episode, self.spec
-        mujoco.mj_resetData(m, d)
-        ep.reset(d, episode_seed(seed))
-        net = Network(genome)
-        net.reset()
-        rec: dict[str, list] = {"pose": [ep.pose(d)], "proximity": [ep.proximity],
-                                "light": [ep.light], "motors": [], "reward": [],
-                                "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)]}
-        failed = False
-        while not ep.done():
-            action = net.step(network_inputs(spec, ep.proximity, ep.light))
-            ep.step(d, action)
-            if d.warning[self._warn].number or not math.isfinite(d.qpos[0]):
-                failed = True
-                break
-            if trace:
-                rec["pose"].append(ep.pose(d))
-                rec["proximity"].append(ep.proximity)
-                rec["light"].append(ep.light)
-                rec["motors"].append(ep.motors)
-                rec["reward"].append(ep.reward)
-                rec["lamps"].append(ep.lamp_positions(d))
-                rec["odometry"].append(ep.odometry(d))
-        if failed:
-            log.warning("rollout went numerically unstable at step %d (seed %d); scored as failed",
-                        ep.t, seed)
-            return RolloutResult(worst_fitness(spec), ep.t, ep.collided, True, ep.start_pose)
-        result = RolloutResult(float(ep.fitness), ep.t, ep.collided, False, ep.start_pose)
-        if trace:
-            result.trace = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+        result = self.engine.run([genome], seed, trace=trace)[0]
+        if result.failed:
+            _warn_failed(result, seed)
         return result
 
 
@@ -118,28 +539,74 @@ class Rollout:
 class LocalEvaluator:
     """Evaluate in this process: the reference the parallel evaluators must equal."""
 
-    def __init__(self, spec: TaskSpec, noise: bool = True) -> None:
-        self.rollout = Rollout(spec, noise=noise)
+    def __init__(self, spec: TaskSpec, noise: bool = True, slots: int = DEFAULT_SLOTS) -> None:
+        self.engine = Lockstep(spec, noise=noise, slots=slots)
+
+    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+        results = self.engine.run(genomes, seed)
+        for r in results:
+            if r.failed:
+                _warn_failed(r, seed)
+        return results
 
     def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        return [self.rollout.run(g, seed).fitness for g in genomes]
+        return [r.fitness for r in self.run(genomes, seed)]
+
+    def stats(self) -> list[dict]:
+        return [{"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}]
 
     def close(self) -> None:
         pass
 
 
-_WORKER: Rollout | None = None
+def _maxrss_kb() -> int:
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
-def _worker_init(spec_dict: dict, noise: bool) -> None:
-    global _WORKER
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _WORKER = Rollout(TaskSpec.from_config(spec_dict), noise=noise)
+def _pack(r: RolloutResult) -> tuple:
+    return (r.fitness, r.steps, r.collided, r.failed, r.start_pose)
 
 
-def _worker_run(genome_dict: dict, seed: int) -> float:
-    assert _WORKER is not None
-    return _WORKER.run(Genome.from_dict(genome_dict), seed).fitness
+def _unpack(t: Sequence) -> RolloutResult:
+    return RolloutResult(float(t[0]), int(t[1]), bool(t[2]), bool(t[3]), tuple(t[4]))
+
+
+def _die_if_asked(path: str | None) -> None:
+    """Test hook: a worker that claims the file (deletes it) dies at once without a word, as
+    a crash would; a file that reads "always" kills every worker that sees it."""
+    if not path:
+        return
+    try:
+        with open(path) as f:
+            always = f.read().strip() == "always"
+        if not always:
+            os.unlink(path)
+    except FileNotFoundError:
+        return
+    os._exit(70)
+
+
+def _pool_worker(conn: Connection, spec_dict: dict, noise: bool, slots: int,
+                 die: str | None = None) -> None:
+    """Worker process: build the model once, then run jobs as they come, batch kept full."""
+    engine = Lockstep(TaskSpec.from_config(spec_dict), noise=noise, slots=slots)
+    conn.send(("ready", os.getpid()))
+    while True:
+        while not engine.busy or conn.poll():
+            msg = conn.recv()
+            if msg[0] == "jobs":
+                _die_if_asked(die)
+                _, seed, jobs = msg
+                for key, gd in jobs:
+                    engine.submit(key, Genome.from_dict(gd), seed)
+            elif msg[0] == "stats":
+                conn.send(("stats", {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}))
+            else:  # "stop"
+                conn.close()
+                return
+        done = engine.step()
+        if done:
+            conn.send(("done", [(k, _pack(r)) for k, r in done]))
 
 
 def spec_to_config(spec: TaskSpec) -> dict:
@@ -153,55 +620,171 @@ def spec_to_config(spec: TaskSpec) -> dict:
             "arena": spec.arena, "fitness": dict(spec.fitness)}
 
 
-class PoolEvaluator:
-    """Persistent worker processes; a worker that dies is replaced and its work redone."""
+class _Worker:
+    def __init__(self, ctx, spec_dict: dict, noise: bool, slots: int) -> None:
+        parent, child = ctx.Pipe()
+        # the test hook is read here: forkserver children inherit the server's environment
+        args = (child, spec_dict, noise, slots, os.environ.get(DIE_ENV))
+        self.proc = ctx.Process(target=_pool_worker, args=args, daemon=True)
+        self.proc.start()
+        child.close()
+        self.conn = parent
+        self.inflight: set[int] = set()
+        self.ready = False
 
-    def __init__(self, spec: TaskSpec, workers: int, noise: bool = True) -> None:
+    def stop(self) -> None:
+        try:
+            self.conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+class PoolEvaluator:
+    """Persistent worker processes (forkserver), each building the model once.
+
+    Each worker gets its share of the genomes and steps them as one batch (`shares` > 1
+    keeps part of the work back for whichever worker frees a slot first). A worker that dies
+    is replaced and the genomes it held are evaluated again (same results: a result depends
+    only on genome and seed); a genome that was held by three dying workers raises
+    RuntimeError.
+    """
+
+    MAX_DEATHS = 3
+    #: 1: each worker gets its whole share at once (largest batches); 2: half of it, the rest
+    #: on demand (balances episodes that end early at the cost of smaller batches).
+    shares = 1
+
+    def __init__(self, spec: TaskSpec, workers: int, noise: bool = True,
+                 slots: int | None = None) -> None:
         self.spec_dict = spec_to_config(spec)
         self.workers = workers
         self.noise = noise
-        self._pool: ProcessPoolExecutor | None = None
+        self.slots = slots
+        self._ctx = mp.get_context("forkserver")
+        self._pool: list[_Worker] = []
 
-    def _start(self) -> ProcessPoolExecutor:
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=mp.get_context("forkserver"),
-                initializer=_worker_init, initargs=(self.spec_dict, self.noise))
-        return self._pool
+    def _spawn(self) -> _Worker:
+        return _Worker(self._ctx, self.spec_dict, self.noise, self.slots or DEFAULT_SLOTS)
+
+    def _start(self) -> None:
+        while len(self._pool) < self.workers:
+            self._pool.append(self._spawn())
+
+    def _in_flight(self, n_jobs: int) -> int:
+        """Genomes a worker holds at once: its batch, 1/shares of its share of the call (the
+        rest goes to whichever worker frees a slot first), plus a few so that a freed slot is
+        refilled without waiting for the parent."""
+        share = math.ceil(n_jobs / (self.shares * self.workers))
+        batch = max(1, min(self.slots or DEFAULT_SLOTS, share))
+        return batch + (max(1, batch // 4) if self.shares > 1 else 0)
+
+    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+        payload = [g.to_dict() for g in genomes]
+        n = len(payload)
+        results: list[RolloutResult | None] = [None] * n
+        if not n:
+            return []
+        self._start()
+        queue = deque(range(n))
+        deaths: dict[int, int] = {}
+        limit = self._in_flight(n)
+
+        def feed(w: _Worker) -> None:
+            jobs = []
+            while queue and len(w.inflight) + len(jobs) < limit:
+                jobs.append(queue.popleft())
+            if jobs:
+                w.inflight.update(jobs)
+                try:
+                    w.conn.send(("jobs", seed, [(k, payload[k]) for k in jobs]))
+                except (OSError, ValueError):
+                    pass  # it died: its sentinel fires and the jobs are requeued
+
+        for w in self._pool:
+            feed(w)
+        remaining = n
+        while remaining:
+            by_conn = {w.conn: w for w in self._pool}
+            by_sentinel = {w.proc.sentinel: w for w in self._pool}
+            for obj in wait(list(by_conn) + list(by_sentinel)):
+                w = by_conn.get(obj) or by_sentinel.get(obj)
+                if w is None or w not in self._pool:
+                    continue
+                try:
+                    while w.conn.poll():
+                        msg = w.conn.recv()
+                        if msg[0] == "done":
+                            for k, packed in msg[1]:
+                                if results[k] is None:
+                                    results[k] = _unpack(packed)
+                                    remaining -= 1
+                                w.inflight.discard(k)
+                        elif msg[0] == "ready":
+                            w.ready = True
+                    if not w.proc.is_alive():
+                        raise EOFError
+                except (EOFError, OSError):
+                    self._replace(w, queue, deaths)
+                    continue
+                feed(w)
+            for w in self._pool:
+                feed(w)
+        out = [r for r in results if r is not None]
+        for r in out:
+            if r.failed:
+                _warn_failed(r, seed)
+        return out
+
+    def _replace(self, w: _Worker, queue: deque, deaths: dict[int, int]) -> None:
+        lost = sorted(w.inflight)
+        log.warning("an evaluation worker (pid %s) died; starting a new one and redoing %d "
+                    "evaluations", w.proc.pid, len(lost))
+        for k in lost:
+            deaths[k] = deaths.get(k, 0) + 1
+            if deaths[k] >= self.MAX_DEATHS:
+                self.close()
+                raise RuntimeError(f"genome {k} of this generation killed {deaths[k]} "
+                                   "evaluation workers; see the log")
+        queue.extendleft(reversed(lost))
+        w.proc.join(timeout=1)
+        w.conn.close()
+        self._pool[self._pool.index(w)] = self._spawn()
 
     def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        payload = [g.to_dict() for g in genomes]
-        results: list[float | None] = [None] * len(payload)
-        for attempt in range(3):
-            pool = self._start()
-            todo = [i for i, r in enumerate(results) if r is None]
-            futures = {i: pool.submit(_worker_run, payload[i], seed) for i in todo}
-            try:
-                for i, fut in futures.items():
-                    results[i] = fut.result()
-                return [float(r) for r in results]  # type: ignore[arg-type]
-            except BrokenProcessPool:
-                log.warning("an evaluation worker died; restarting the pool and redoing %d "
-                            "evaluations (attempt %d)", sum(r is None for r in results),
-                            attempt + 1)
-                for i, fut in futures.items():
-                    if results[i] is None and fut.done() and not fut.exception():
-                        results[i] = fut.result()
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
-        raise RuntimeError("evaluation workers keep dying; see the log")
+        return [r.fitness for r in self.run(genomes, seed)]
+
+    def stats(self) -> list[dict]:
+        """Peak resident memory of each worker (getrusage in the worker)."""
+        out = []
+        for w in self._pool:
+            w.conn.send(("stats",))
+            while True:
+                msg = w.conn.recv()
+                if msg[0] == "stats":
+                    out.append(msg[1])
+                    break
+        return out
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        pool, self._pool = self._pool, []
+        for w in pool:
+            w.stop()
 
 
 class RayEvaluator:
-    """The same evaluation on a Ray cluster: one actor per worker, each builds the model once."""
+    """The same evaluation on a Ray cluster: one actor per worker, each builds the model once.
+
+    Genomes go out in chunks, a new chunk to whichever actor finishes first; an actor that
+    dies is replaced and its chunk evaluated again.
+    """
 
     def __init__(self, spec: TaskSpec, workers: int, address: str | None = None,
-                 noise: bool = True) -> None:
+                 noise: bool = True, slots: int | None = None) -> None:
         try:
             import ray
         except ImportError:
@@ -213,14 +796,69 @@ class RayEvaluator:
         if self._own:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      ignore_reinit_error=True, **({} if address else {"num_cpus": workers}))
-        actor_cls = ray.remote(num_cpus=1)(_RayWorker)
-        spec_dict = spec_to_config(spec)
-        self.actors = [actor_cls.remote(spec_dict, noise) for _ in range(max(1, workers))]
+        self._actor_cls = ray.remote(num_cpus=1)(_RayWorker)
+        self.spec_dict = spec_to_config(spec)
+        self.noise = noise
+        self.slots = slots or DEFAULT_SLOTS
+        self.actors = [self._new_actor() for _ in range(max(1, workers))]
+
+    def _new_actor(self):
+        return self._actor_cls.remote(self.spec_dict, self.noise, self.slots,
+                                      os.environ.get(DIE_ENV))
+
+    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+        ray = self.ray
+        payload = [g.to_dict() for g in genomes]
+        n = len(payload)
+        size = max(1, min(self.slots, math.ceil(n / (2 * len(self.actors)))))
+        chunks = deque(list(range(a, min(a + size, n))) for a in range(0, n, size))
+        results: list[RolloutResult | None] = [None] * n
+        running: dict = {}  # ref -> (actor index, chunk)
+        deaths = 0
+
+        def feed(a: int) -> None:
+            if chunks:
+                chunk = chunks.popleft()
+                ref = self.actors[a].run.remote([payload[k] for k in chunk], seed)
+                running[ref] = (a, chunk)
+
+        def top_up(a: int) -> None:  # two chunks per actor: one runs, one waits
+            while chunks and sum(a2 == a for a2, _ in running.values()) < 2:
+                feed(a)
+
+        for a in range(len(self.actors)):
+            top_up(a)
+        while running:
+            ready, _ = ray.wait(list(running), num_returns=1)
+            ref = ready[0]
+            a, chunk = running.pop(ref)
+            try:
+                for k, packed in zip(chunk, ray.get(ref), strict=True):
+                    results[k] = _unpack(packed)
+            except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError):
+                deaths += 1
+                if deaths > 3 * len(self.actors):
+                    raise RuntimeError("Ray evaluation actors keep dying; see the log") from None
+                log.warning("a Ray evaluation actor died; starting a new one and redoing %d "
+                            "evaluations", len(chunk))
+                chunks.appendleft(chunk)
+                for r2, (a2, c2) in list(running.items()):  # its other chunk is lost too
+                    if a2 == a:
+                        del running[r2]
+                        chunks.appendleft(c2)
+                self.actors[a] = self._new_actor()
+            top_up(a)
+        out = [r for r in results if r is not None]
+        for r in out:
+            if r.failed:
+                _warn_failed(r, seed)
+        return out
 
     def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        refs = [self.actors[i % len(self.actors)].run.remote(g.to_dict(), seed)
-                for i, g in enumerate(genomes)]
-        return [float(x) for x in self.ray.get(refs)]
+        return [r.fitness for r in self.run(genomes, seed)]
+
+    def stats(self) -> list[dict]:
+        return self.ray.get([a.stats.remote() for a in self.actors])
 
     def close(self) -> None:
         for a in self.actors:
@@ -231,11 +869,18 @@ class RayEvaluator:
 
 
 class _RayWorker:
-    def __init__(self, spec_dict: dict, noise: bool) -> None:
-        _worker_init(spec_dict, noise)
+    def __init__(self, spec_dict: dict, noise: bool, slots: int = DEFAULT_SLOTS,
+                 die: str | None = None) -> None:
+        self.engine = Lockstep(TaskSpec.from_config(spec_dict), noise=noise, slots=slots)
+        self.die = die
 
-    def run(self, genome_dict: dict, seed: int) -> float:
-        return _worker_run(genome_dict, seed)
+    def run(self, genome_dicts: list[dict], seed: int) -> list[tuple]:
+        _die_if_asked(self.die)
+        return [_pack(r) for r in self.engine.run([Genome.from_dict(g) for g in genome_dicts],
+                                                  seed)]
+
+    def stats(self) -> dict:
+        return {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}
 
 
 def default_workers() -> int:
@@ -243,13 +888,20 @@ def default_workers() -> int:
 
 
 def make_evaluator(spec: TaskSpec, workers: int = 0, kind: str = "pool",
-                   ray_address: str | None = None, noise: bool = True):
-    """`workers=0` means one per core; `workers=1` evaluates in this process."""
+                   ray_address: str | None = None, noise: bool = True,
+                   slots: int | None = None):
+    """`workers=0` means one per core; `workers=1` evaluates in this process.
+
+    `slots` is the number of episodes each process steps together (default: DEFAULT_SLOTS in
+    this process; for a pool, enough to keep two batches per worker per generation).
+    """
     from .errors import UserError
 
     n = default_workers() if workers <= 0 else workers
     if kind == "ray":
-        return RayEvaluator(spec, n, ray_address, noise)
+        return RayEvaluator(spec, n, ray_address, noise, slots)
     if kind != "pool":
         raise UserError(f"evaluator={kind!r} unknown; use evaluator=pool or evaluator=ray")
-    return LocalEvaluator(spec, noise) if n == 1 else PoolEvaluator(spec, n, noise)
+    if n == 1:
+        return LocalEvaluator(spec, noise, slots or DEFAULT_SLOTS)
+    return PoolEvaluator(spec, n, noise, slots)

@@ -21,6 +21,13 @@ Ambient light (manual's 50 W lamp table, same section):
   * a lamp is occluded when the line of sight from the robot's centre to it hits an arena
     geom (walls, obstacles; geom group 0) first;
   * the reading is max(50, 500 - sum over lamps), times uniform +-5 % noise, rounded.
+
+Two implementations, bit-identical by test: `SensorSuite.proximity` / `SensorSuite.light` are the
+plain reference (one robot, written like the model above), and `proximity_readings` /
+`light_readings` compute the same numbers for a batch of robots at once with the same
+elementwise numpy operations in the same order (elementwise IEEE arithmetic does not depend on
+the array shape). `Episode` and the lockstep evaluator both use the batch form, so the composer
+task and the evaluator share one code path.
 """
 
 from __future__ import annotations
@@ -51,6 +58,8 @@ LIGHT_TABLE_READING = np.array([50.0, 75.0, 100.0, 250.0, 375.0, 400.0, 425.0, 4
 LIGHT_FAR_CONST = 45000.0  # darkening = 45000 / d[mm] beyond 900 mm (continuous at 900 mm)
 
 ARENA_GROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # rays see geom group 0 only
+FAN_WEIGHT = np.cos(1.5 * np.radians(FAN_DEG))  # angular sensitivity of each fan ray
+N_RAYS = N_SENSORS * len(FAN_DEG)
 
 
 def proximity_response(distance_m: np.ndarray | float) -> np.ndarray:
@@ -113,6 +122,16 @@ class SensorSuite:
         self._fan_weight = np.cos(1.5 * np.radians(FAN_DEG))
         self._hit = np.zeros(1, dtype=np.int32)
         self._sensor_flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+        # rows of site_xpos / site_xmat / xpos that light sensing reads, as one slice each
+        sites = [self.centre, *self.ls_sites.tolist()]
+        self._site_rows = slice(min(sites), max(sites) + 1)
+        self._centre_row = self.centre - min(sites)
+        self._ls_rows = _as_slice(self.ls_sites - min(sites))
+        self._xmat_rows = slice(int(self.ls_sites.min()), int(self.ls_sites.max()) + 1)
+        self._axis_rows = _as_slice(self.ls_sites - int(self.ls_sites.min()))
+        lamps = self.lamps.tolist() or [0]
+        self._lamp_rows = slice(min(lamps), max(lamps) + 1)
+        self._lamp_idx = _as_slice(self.lamps - min(lamps))
 
     def read_rays(self, data: mujoco.MjData) -> None:
         """Evaluate the position-stage sensors (rangefinders) at the current kinematics."""
@@ -121,6 +140,42 @@ class SensorSuite:
         opt.disableflags = flags & ~self._sensor_flag
         mujoco.mj_sensorPos(self.model, data)
         opt.disableflags = flags
+
+    def views(self, data: mujoco.MjData) -> DataViews:
+        """Numpy views of the arrays of `data` that sensing reads (taken once per MjData)."""
+        return DataViews(data.sensordata[self._ray_slice], data.site_xpos[self._site_rows],
+                         data.site_xmat[self._xmat_rows], data.xpos[self._lamp_rows])
+
+    def lamp_visible(self, data: mujoco.MjData, centre: np.ndarray, unit: np.ndarray,
+                     length: float) -> bool:
+        """Whether the line of sight from `centre` along `unit` reaches a lamp `length` away."""
+        hit = mujoco.mj_ray(self.model, data, centre, unit, ARENA_GROUP, 1, self.body, self._hit)
+        return not 0.0 <= hit < length
+
+    def light_batch(self, datas: list[mujoco.MjData], sites: np.ndarray, xmat: np.ndarray,
+                    lamps: np.ndarray, gain: np.ndarray | None) -> np.ndarray:
+        """(B, 8) light readings of B robots from their gathered `DataViews` rows.
+
+        `sites` (B, n, 3) stacks `DataViews.sites`, `xmat` (B, 8, 9) `DataViews.xmat`, `lamps`
+        (B, m, 3) `DataViews.lamps`; `gain` is (B, 8) from `light_noise`, or None.
+        """
+        n = len(datas)
+        if not len(self.lamps):
+            return light_readings(np.zeros((n, N_SENSORS, 3)), np.zeros((n, N_SENSORS, 3)),
+                                  np.zeros((n, 0, 3)), np.zeros((n, 0), dtype=bool), gain)
+        centre = sites[:, self._centre_row]
+        pos = sites[:, self._ls_rows]
+        axis = xmat[:, self._axis_rows, 0::3]  # site x axes in world frame (xmat 0, 3, 6)
+        targets = lamps[:, self._lamp_idx]
+        los = targets - centre[:, None, :]
+        los_len = np.sqrt(dot3(los, los))
+        unit = los / los_len[..., None]
+        ll = los_len.tolist()
+        ray, m, body, hit = mujoco.mj_ray, self.model, self.body, self._hit
+        visible = [[not 0.0 <= ray(m, data, c, u, ARENA_GROUP, 1, body, hit) < length
+                    for u, length in zip(us, lens, strict=True)]
+                   for data, c, us, lens in zip(datas, centre, unit, ll, strict=True)]
+        return light_readings(pos, axis, targets, np.array(visible, dtype=bool), gain)
 
     def ray_distances(self, data: mujoco.MjData) -> np.ndarray:
         """(8, nray) hit distances in m from the last `read_rays`; PROX_RANGE when no hit."""
@@ -166,6 +221,95 @@ class SensorSuite:
         if noise is None:
             return np.rint(clean)
         return np.rint(clean * (1.0 + levels.light * noise))
+
+
+@dataclass(frozen=True)
+class DataViews:
+    """Views into one MjData: the rangefinder distances (40,), the centre and light-sensor site
+    rows of site_xpos, the light-sensor rows of site_xmat, and the lamp rows of xpos."""
+
+    rays: np.ndarray
+    sites: np.ndarray
+    xmat: np.ndarray
+    lamps: np.ndarray
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """Consecutive indices as a slice (a view, no copy), anything else unchanged."""
+    idx = np.asarray(idx)
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
+_ACCEPTANCE_RAD = np.radians(ACCEPTANCE_DEG)
+
+
+def _angular_sensitivity(cos_angle: np.ndarray) -> np.ndarray:
+    """`angular_sensitivity` with cheaper calls, same numbers: maximum/minimum equal clip here
+    (they can only differ in the sign of a zero, and arccos(-0.0) == arccos(0.0))."""
+    theta = np.arccos(np.minimum(np.maximum(cos_angle, -1.0), 1.0))
+    return np.where(theta < _ACCEPTANCE_RAD, np.cos(1.5 * theta), 0.0)
+
+
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sum over the last axis (length 3) of a * b, as ((x + y) + z): the order numpy's
+    `(a * b).sum(axis=-1)` and BLAS `a @ b` use for 3 elements (checked by the tests)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def proximity_noise(noise: np.ndarray, levels: NoiseLevels) -> tuple[np.ndarray, np.ndarray]:
+    """(gain, offset) for uniform draws `noise` (..., 2, 8): noisy = clean * gain + offset."""
+    gain = 1.0 + levels.proximity * noise[..., 0, :]
+    offset = levels.proximity_floor * 0.5 * (noise[..., 1, :] + 1.0)
+    return gain, offset
+
+
+def light_noise(noise: np.ndarray, levels: NoiseLevels) -> np.ndarray:
+    """Gain for uniform draws `noise` (..., 8): noisy = clean * gain."""
+    return 1.0 + levels.light * noise
+
+
+def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
+                       offset: np.ndarray | None = None) -> np.ndarray:
+    """(B, 8) proximity readings from raw rangefinder distances `rays` (B, 40) in m.
+
+    Same numbers as `SensorSuite.proximity`: a distance beyond range (or -1, no hit) reads 0
+    from the table either way (`left=0` for -1, the table's last value 0 beyond 120 mm), so the
+    range clamp is folded into the interpolation.
+    """
+    lit = np.interp(rays * 1000.0, PROX_TABLE_MM, PROX_TABLE_READING, left=0.0)
+    lit = lit.reshape(*rays.shape[:-1], N_SENSORS, len(FAN_DEG))
+    lit *= FAN_WEIGHT
+    # strongest ray: a chain of maxima is the same number as lit.max(-1) (max is exact; no
+    # NaN or -0.0 arise here) and several times faster than a reduction over 5 elements
+    clean = np.maximum(lit[..., 0], lit[..., 1])
+    for k in range(2, len(FAN_DEG)):
+        np.maximum(clean, lit[..., k], out=clean)
+    if gain is None:
+        return np.rint(clean, out=clean)
+    clean *= gain
+    clean += offset
+    np.rint(clean, out=clean)
+    return np.clip(clean, 0.0, PROX_MAX, out=clean)
+
+
+def light_readings(pos: np.ndarray, axis: np.ndarray, lamps: np.ndarray, visible: np.ndarray,
+                   gain: np.ndarray | None = None) -> np.ndarray:
+    """(B, 8) light readings: sensor positions and optical axes (B, 8, 3), lamp positions
+    (B, m, 3) and their visibility (B, m); the same arithmetic as `SensorSuite.light`."""
+    darkening = np.zeros(pos.shape[:-1])
+    for k in range(lamps.shape[1]):
+        v = lamps[:, k, None, :] - pos
+        dist = np.sqrt(dot3(v, v))
+        cos_angle = dot3(v, axis) / dist
+        term = _angular_sensitivity(cos_angle) * light_darkening(dist)
+        darkening += np.where(visible[:, k, None], term, 0.0)  # + 0.0 is exact: terms >= 0
+    clean = np.maximum(LIGHT_BRIGHT, LIGHT_DARK - darkening)
+    if gain is None:
+        return np.rint(clean, out=clean)
+    clean *= gain
+    return np.rint(clean, out=clean)
 
 
 def ray_name(prefix: str, sensor: int, ray: int) -> str:

@@ -1,0 +1,327 @@
+"""The fast evaluator against the dm_control task, bit for bit, and its parallel forms.
+
+Exactness is asserted with array_equal / ==, never approx: the evaluator must reproduce the
+composer task's trajectory, readings and fitness exactly, whatever the batch size, the worker
+count or the evaluator kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import mujoco
+import numpy as np
+import pytest
+
+import ens3_mj
+from ens3_mj.config import load_spec
+from ens3_mj.ens3.genome import Genome
+from ens3_mj.ens3.network import Network
+from ens3_mj.ens3.variation import VariationParams, mutate
+from ens3_mj.episode import Episode
+from ens3_mj.evaluator import (
+    DIE_ENV,
+    LocalEvaluator,
+    Lockstep,
+    PoolEvaluator,
+    Rollout,
+    compile_model,
+    make_evaluator,
+    network_inputs,
+    worst_fitness,
+)
+from ens3_mj.sensors import NoiseLevels
+
+OUTPUTS = ["motor_left", "motor_right"]
+
+
+def hand_genome(spec) -> Genome:
+    """Drives forward, turns away from the front and side sensors through a recurrent hidden
+    neuron (self-weight 1.5: bistable), plus light synapses in the light tasks."""
+    g = Genome.initial(spec.input_labels, OUTPUTS)
+    n = len(spec.input_labels)
+    left, right, h = n, n + 1, n + 2
+    g.hidden, g.next_id = [h], h + 1
+    g.bias = {left: 0.9, right: 0.8, h: 0.1}
+    g.synapses = {(2, h): 3.0, (h, h): 1.5, (h, left): -2.5, (0, right): -2.0, (5, left): -2.0,
+                  (3, right): -1.5, (left, right): 0.3}
+    if n == 16:
+        g.synapses.update({(10, left): 1.5, (13, right): 1.2})
+    return g
+
+
+def evolved_genome(spec, passes: int = 40, seed: int = 3) -> Genome:
+    """An evolved-looking random network: many variation passes from the start network."""
+    rng = np.random.default_rng(seed)
+    p = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, p_change_bias=0.5)
+    g = Genome.initial(spec.input_labels, OUTPUTS)
+    for _ in range(passes):
+        g = mutate(g, p, rng)
+    return g
+
+
+def population(spec, n: int) -> list[Genome]:
+    return [evolved_genome(spec, 5 + 3 * k, k) for k in range(n)]
+
+
+def composer_episode(task: str, overrides: list[str], genome: Genome, seed: int) -> dict:
+    """Step the dm_control task itself with the genome's network, recording every step."""
+    env = ens3_mj.load(task, seed=seed, overrides=overrides)
+    spec = env.task.spec
+    ts = env.reset()  # (the first reset compiles the physics: take its data afterwards)
+    ep, data = env.task.episode, env.physics.data.ptr
+    net = Network(genome)
+    net.reset()
+    rec = {"pose": [ep.pose(data)], "proximity": [ts.observation["proximity"]],
+           "light": [ts.observation["light"]], "reward": []}
+    total = 0.0
+    while not ts.last():
+        action = net.step(network_inputs(spec, ts.observation["proximity"],
+                                         ts.observation["light"]))
+        ts = env.step(action)
+        total += ts.reward
+        rec["pose"].append(ep.pose(data))
+        rec["proximity"].append(ts.observation["proximity"])
+        rec["light"].append(ts.observation["light"])
+        rec["reward"].append(ts.reward)
+    out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
+    out["fitness"] = total
+    out["collided"] = ep.collided
+    return out
+
+
+# -- exactness against the composer task ------------------------------------------------------
+
+CASES = [("obstacle", ["steps=400"], 0), ("light", ["steps=250"], 3),
+         ("light_moving", ["steps=250"], 5)]
+
+
+@pytest.mark.parametrize(("task", "overrides", "seed"), CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("kind", ["hand", "evolved"])
+def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
+    spec = load_spec(task, overrides)
+    genome = hand_genome(spec) if kind == "hand" else evolved_genome(spec)
+    ref = composer_episode(task, overrides, genome, seed)
+    res = Rollout(spec).run(genome, seed, trace=True)
+    tr = res.trace
+    assert res.steps == len(ref["reward"]) and not res.failed
+    for t in range(res.steps + 1):  # step by step, so a failure names the first bad step
+        assert np.array_equal(tr["pose"][t], ref["pose"][t]), f"pose differs at step {t}"
+        assert np.array_equal(tr["proximity"][t], ref["proximity"][t]), f"proximity, step {t}"
+        if spec.uses_light:  # (the obstacle evaluator does not sense light: no lamps)
+            assert np.array_equal(tr["light"][t], ref["light"][t]), f"light, step {t}"
+    assert np.array_equal(tr["reward"], ref["reward"])
+    assert res.fitness == ref["fitness"]
+    assert res.collided == ref["collided"]
+    # the same genome inside a full batch of others scores the same, too
+    pop = population(spec, 9)
+    pop.insert(4, genome)
+    batch = LocalEvaluator(spec, slots=6).evaluate(pop, seed)
+    assert batch[4] == ref["fitness"]
+
+
+def test_obstacle_collision_ends_episode_like_composer():
+    overrides = ["steps=600"]
+    spec = load_spec("obstacle", overrides)
+    genome = Genome.initial(spec.input_labels, OUTPUTS)
+    genome.bias = {8: 0.7, 9: 0.75}  # nearly straight ahead into something
+    ref = composer_episode("obstacle", overrides, genome, 3)
+    res = Rollout(spec).run(genome, 3, trace=True)
+    assert ref["collided"] and res.collided and res.steps == len(ref["reward"]) < 600
+    assert np.array_equal(res.trace["pose"], ref["pose"])
+    assert res.fitness == ref["fitness"]
+
+
+# -- the batch changes nothing ----------------------------------------------------------------
+
+@pytest.mark.parametrize("task", ["obstacle", "light_moving"])
+def test_results_do_not_depend_on_batch_size_or_order(task):
+    spec = load_spec(task, ["steps=150"])
+    pop = population(spec, 12)
+    pop.append(pop[3].copy())  # a duplicate scores the same
+    model = compile_model(spec)
+    one = [Rollout(spec, model=model).run(g, 11) for g in pop]
+    ref = [(r.fitness, r.steps, r.collided) for r in one]
+    for slots in (1, 5, 64):
+        got = Lockstep(spec, model=model, slots=slots).run(pop, 11)
+        assert [(r.fitness, r.steps, r.collided) for r in got] == ref
+    rev = Lockstep(spec, model=model, slots=4).run(pop[::-1], 11)
+    assert [(r.fitness, r.steps, r.collided) for r in rev][::-1] == ref
+    assert ref[3] == ref[-1]
+
+
+def test_mixed_seeds_in_one_batch():
+    spec = load_spec("light", ["steps=100"])
+    pop = population(spec, 6)
+    ro = Rollout(spec)
+    ref = {(k, s): ro.run(g, s).fitness for k, g in enumerate(pop) for s in (1, 2)}
+    eng = Lockstep(spec, slots=5)
+    for k, g in enumerate(pop):
+        for s in (1, 2):
+            eng.submit((k, s), g, s)
+    got = {}
+    while eng.busy:
+        got.update((key, r.fitness) for key, r in eng.step())
+    assert got == ref
+
+
+def test_evaluate_keeps_genome_order():
+    spec = load_spec("obstacle", ["steps=200"])
+    pop = population(spec, 8)
+    ev = make_evaluator(spec, workers=1)
+    fwd = ev.evaluate(pop, 5)
+    assert ev.evaluate(pop[::-1], 5) == fwd[::-1]
+    assert len(set(fwd)) > 4  # distinct genomes, distinct scores: the order is visible
+
+
+def test_trace_matches_episode_helpers():
+    spec = load_spec("light_moving", ["steps=60"])
+    res = Rollout(spec).run(hand_genome(spec), 2, trace=True)
+    tr = res.trace
+    assert tr["pose"].shape == (61, 3) and tr["motors"].shape == (60, 2)
+    assert tr["lamps"].shape == (61, 1, 3) and tr["odometry"].shape == (61, 2)
+    assert tuple(tr["pose"][0][:2]) == res.start_pose[:2]
+    total = 0.0
+    for r in tr["reward"]:  # the fitness is the running sum, in step order
+        total += r
+    assert res.fitness == total
+
+
+# -- the numerics the batch relies on ---------------------------------------------------------
+
+def test_batch_sensing_equals_reference_implementation():
+    """Episode/Lockstep readings (batch code) equal SensorSuite.proximity/light (the plain
+    reference) at random poses near walls, obstacles and lamps, with and without noise."""
+    spec = load_spec("light_two")
+    arena = dict(spec.arena, obstacles=[
+        {"shape": "box", "pos": [0.2, 0.1], "size": [0.05, 0.1], "yaw": 20},
+        {"shape": "cylinder", "pos": [-0.2, -0.1], "radius": 0.05}])
+    spec = dataclasses.replace(spec, arena=arena)
+    model = compile_model(spec)
+    ep = Episode(spec, model, noise=False, light=True)
+    d = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    levels = NoiseLevels()
+    for _ in range(300):
+        x, y = rng.uniform(-0.48, 0.48, 2)
+        ep.place(d, x, y, rng.uniform(-np.pi, np.pi))
+        assert np.array_equal(ep.proximity, ep.sensors.proximity(d))
+        assert np.array_equal(ep.light, ep.sensors.light(d))
+    noisy = Episode(spec, model, noise=True, light=True)
+    mujoco.mj_resetData(model, d)
+    noisy.reset(d, 9)
+    for t in range(1, 200):
+        noisy.step(d, rng.uniform(-1, 1, 2))
+        assert np.array_equal(noisy.proximity,
+                              noisy.sensors.proximity(d, noisy._prox_noise[t], levels))
+        assert np.array_equal(noisy.light, noisy.sensors.light(d, noisy._light_noise[t], levels))
+
+
+def test_elementwise_numpy_does_not_depend_on_array_shape():
+    """The batch applies tanh / arccos / cos to padded 2-D slices and BLAS gemv to row views;
+    each element must come out as it does in Network.step's own 1-D arrays."""
+    rng = np.random.default_rng(1)
+    a = rng.uniform(-6, 6, (37, 23))
+    for f in (np.tanh, np.arccos, np.cos):
+        x = np.clip(a, -1, 1) if f is np.arccos else a
+        full = f(x[:, :17])
+        for i in range(len(x)):
+            assert np.array_equal(full[i], f(np.array(x[i, :17])))
+    for n_non in (2, 3, 7, 20):
+        wb = rng.uniform(-10, 10, (n_non, 9 + n_non))
+        buf = np.concatenate(([1.0], rng.uniform(-1, 1, 8 + n_non)))
+        rows = np.zeros((5, 40))
+        rows[3, :len(buf)] = buf
+        assert np.array_equal(np.dot(wb, buf), np.dot(wb, rows[3, :len(buf)]))
+
+
+# -- failures ---------------------------------------------------------------------------------
+
+def unstable_spec():
+    """A real trigger: a 400 ms physics step (a config a user may write) makes the spinning
+    robot's contacts blow up; MuJoCo reports mjWARN_BADQACC and resets the data."""
+    return load_spec("obstacle", ["steps=300", "robot.physics_timestep=0.4",
+                                  "robot.control_period=0.4"])
+
+
+def spinner(spec) -> Genome:
+    g = Genome.initial(spec.input_labels, OUTPUTS)
+    g.bias = {8: 3.0, 9: -3.0}
+    return g
+
+
+def test_unstable_rollout_scores_worst_fitness_and_run_goes_on(caplog):
+    spec = unstable_spec()
+    still = Genome.initial(spec.input_labels, OUTPUTS)  # stands still: stays stable
+    pop = [still, spinner(spec), still]
+    with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluator"):
+        fit = LocalEvaluator(spec).evaluate(pop, 0)
+    assert fit[1] == worst_fitness(spec) and fit[0] == fit[2] == 0.0
+    assert "numerically unstable" in caplog.text
+    res = Rollout(spec).run(spinner(spec), 0)
+    assert res.failed and res.steps < spec.steps
+
+
+# -- parallel evaluators ----------------------------------------------------------------------
+
+def test_pool_equals_local_and_replaces_a_dead_worker(tmp_path, monkeypatch, caplog):
+    spec = load_spec("obstacle", ["steps=300"])
+    pop = population(spec, 14)
+    unstable = unstable_spec()
+    local = LocalEvaluator(spec).evaluate(pop, 7)
+    token = tmp_path / "die"
+    monkeypatch.setenv(DIE_ENV, str(token))  # read when the workers start
+    pool = make_evaluator(spec, workers=2)
+    assert isinstance(pool, PoolEvaluator)
+    try:
+        assert pool.evaluate(pop, 7) == local
+        token.touch()  # the next worker to get jobs dies holding them
+        with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluator"):
+            assert pool.evaluate(pop, 7) == local
+        assert not token.exists() and "died" in caplog.text
+        assert pool.evaluate(pop[::-1], 7) == local[::-1]
+        assert all(s["maxrss_kb"] > 0 for s in pool.stats())
+    finally:
+        pool.close()
+    upool = PoolEvaluator(unstable, workers=2)
+    try:
+        fit = upool.evaluate([Genome.initial(unstable.input_labels, OUTPUTS), spinner(unstable)],
+                             0)
+    finally:
+        upool.close()
+    assert fit == [0.0, worst_fitness(unstable)]
+
+
+def test_pool_gives_up_when_workers_keep_dying(tmp_path, monkeypatch):
+    spec = load_spec("obstacle", ["steps=50"])
+    token = tmp_path / "die"
+    token.write_text("always")  # every worker that gets work dies
+    monkeypatch.setenv(DIE_ENV, str(token))
+    pool = PoolEvaluator(spec, workers=2, slots=1)
+    try:
+        with pytest.raises(RuntimeError, match="killed 3 evaluation workers"):
+            pool.evaluate(population(spec, 2), 0)
+    finally:
+        pool.close()
+
+
+def test_ray_equals_local(tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray")
+    spec = load_spec("light", ["steps=120"])
+    pop = population(spec, 8)
+    local = LocalEvaluator(spec).evaluate(pop, 4)
+    token = tmp_path / "die"
+    monkeypatch.setenv(DIE_ENV, str(token))
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        ev = make_evaluator(spec, workers=2, kind="ray")
+        try:
+            assert ev.evaluate(pop, 4) == local
+            token.touch()  # one actor dies in its next call; its chunk is redone
+            assert ev.evaluate(pop, 4) == local
+            assert not token.exists()
+        finally:
+            ev.close()
+    finally:
+        ray.shutdown()
