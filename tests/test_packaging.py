@@ -17,9 +17,10 @@ def test_wheel_carries_models_and_tasks(tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     assert (site / "ens3_mj/_data/models/khepera.xml").is_file()
-    code = ("import ens3_mj, ens3_mj.paths as p; assert str(p.model_path()).startswith(%r); "
-            "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation))"
-            % str(site))
+    prefix = str(site)
+    code = ("import ens3_mj, ens3_mj.paths as p; "
+            f"assert str(p.model_path()).startswith({prefix!r}); "
+            "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation))")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, env={"PYTHONPATH": str(site), "MUJOCO_GL": "disable",
                                        "PATH": "/usr/bin:/bin"}, timeout=120)
