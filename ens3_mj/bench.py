@@ -158,6 +158,28 @@ def evaluator_rate(ev, genomes: list[Genome], seed: int) -> tuple[float, list, f
     return sum(r.steps for r in results) / wall, results, wall
 
 
+def _burn(n: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i
+    return time.perf_counter() - t0
+
+
+def free_parallelism(workers: int, n: int = 3_000_000) -> float:
+    """How many cores this machine gives us right now: the same CPU-bound loop in `workers`
+    processes at once against one alone (a shared machine may give fewer than it has)."""
+    import multiprocessing as mp
+
+    one = _burn(n)
+    with mp.get_context("forkserver").Pool(workers) as pool:
+        pool.map(_burn, [1000] * workers)
+        t0 = time.perf_counter()
+        pool.map(_burn, [n] * workers)
+        wall = time.perf_counter() - t0
+    return workers * one / wall
+
+
 def paper_run(workers: int) -> tuple[float, str]:
     """Wall time of one paper-scale obstacle run with the evolve command."""
     out = Path(tempfile.mkdtemp(prefix="ens3-bench-paper-"))
@@ -180,6 +202,9 @@ def main(argv: list[str]) -> int:
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores; python {platform.python_version()}, "
           f"mujoco {mujoco.__version__}, numpy {np.__version__}; load average "
           f"{os.getloadavg()[0]:.2f}")
+    probe = free_parallelism(workers) if workers > 1 else 1.0
+    print(f"free parallelism now: {probe:.2f} of {workers} cores (the same loop in {workers} "
+          "processes at once against one; < the core count means a neighbour is busy)")
     print(f"world: obstacle, population {o['population']}, steps {o['steps']}, seed {seed}, "
           f"{spec.substeps} physics steps per control step, {reps} repetition(s), "
           f"{workers} workers")
@@ -238,8 +263,10 @@ def main(argv: list[str]) -> int:
     print(f"evaluator/limit per core: 1 worker / 1 thread {per_core:.2f}, {workers} workers / "
           f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.75)")
     scaling = med["evalN"] / med["eval1"]
+    probe_end = free_parallelism(workers) if workers > 1 else 1.0
     print(f"scaling on {workers} workers: {scaling:.2f}x (target >= 1.8x); limit scales "
-          f"{med['limitN'] / med['limit1']:.2f}x")
+          f"{med['limitN'] / med['limit1']:.2f}x; free parallelism {probe:.2f} before, "
+          f"{probe_end:.2f} after")
     vs_composer = med["eval1"] / med["composer"]
     print(f"evaluator/composer: {vs_composer:.1f}x (target >= 5x)")
     print(f"peak memory: this process {mem_local:.0f} MiB; per worker "
