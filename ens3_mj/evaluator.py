@@ -64,8 +64,8 @@ DEFAULT_SLOTS = 64
 #: Test hook (environment variable naming a file): a worker that finds the file when jobs
 #: arrive deletes it and dies (os._exit), once; see `_die_if_asked`.
 DIE_ENV = "ENS3_MJ_TEST_WORKER_DIE_FILE"
-_UNSTABLE = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
-             int(mujoco.mjtWarning.mjWARN_BADQACC))
+assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
@@ -102,6 +102,60 @@ class RolloutResult:
     failed: bool = False
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     trace: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def clearance_grid(arena: dict, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """`arenas.clearance` on arrays of points: free distance to the nearest wall or obstacle."""
+    half = float(arena.get("size", 1.0)) / 2
+    best = np.minimum(half - np.abs(x), half - np.abs(y))
+    for ob in arena.get("obstacles") or []:
+        ox, oy = ob["pos"]
+        if ob["shape"] == "cylinder":
+            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
+        else:
+            yaw = math.radians(float(ob.get("yaw", 0.0)))
+            c, s_ = math.cos(yaw), math.sin(yaw)
+            lx = c * (x - ox) + s_ * (y - oy)
+            ly = -s_ * (x - ox) + c * (y - oy)
+            hx, hy = ob["size"]
+            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
+            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
+                np.maximum(qx, qy), 0.0)
+        best = np.minimum(best, d)
+    return best
+
+
+class SafeGrid:
+    """Cells of the arena where the robot cannot touch a wall or an obstacle, so the contact
+    list need not be searched: every robot geom lies within `reach` of the robot's root
+    position (bounding spheres from the compiled model) and walls and obstacles are vertical
+    prisms, so a horizontal clearance above reach (plus margins) rules any contact out."""
+
+    CELL = 0.005  # m
+
+    def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int) -> None:
+        d = mujoco.MjData(model)
+        mujoco.mj_forward(model, d)
+        robot = [g for g in range(model.ngeom)
+                 if model.body_rootid[model.geom_bodyid[g]] == root_body]
+        self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
+                         + float(model.geom_rbound[g]) for g in robot)
+        margin = 2.0 * float(model.geom_margin.max()) + 1e-3
+        half = float(spec.arena.get("size", 1.0)) / 2
+        h = self.CELL
+        self.n = n = int(math.ceil(2 * half / h))
+        self.x0 = -half
+        self.inv = 1.0 / h
+        centres = self.x0 + (np.arange(n) + 0.5) * h
+        cx, cy = np.meshgrid(centres, centres, indexing="ij")
+        free = clearance_grid(spec.arena, cx, cy) > self.reach + h * math.sqrt(0.5) + margin
+        self.cells = bytes(free.astype(np.uint8).ravel())
+
+    def safe(self, x: float, y: float) -> bool:
+        u = (x - self.x0) * self.inv
+        v = (y - self.x0) * self.inv
+        n = self.n
+        return 0.0 <= u < n and 0.0 <= v < n and self.cells[int(u) * n + int(v)] == 1
 
 
 def _warn_failed(result: RolloutResult, seed: int) -> None:
@@ -175,8 +229,19 @@ class Lockstep:
         self._tracing = 0  # active slots recording a trace
         self._lamp_table = ([ep.lamp_position(t) for t in range(spec.steps + 1)]
                             if ep.lamp_mocap >= 0 else [])
+        self._grid = SafeGrid(spec, self.model, self._robot_root())
+        # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
+        self._floor_first = not ep._obstacle[0]
         self._resize(0, 2)
         self.free.append(self._new_slot())
+
+    def _robot_root(self) -> int:
+        """The body that carries the robot's free joint (its position is qpos[adr:adr+3])."""
+        ep = self.episode
+        for j in range(self.model.njnt):
+            if int(self.model.jnt_qposadr[j]) == ep.qpos_adr:
+                return int(self.model.jnt_bodyid[j])
+        raise ValueError("the robot has no free joint")
 
     # -- batch arrays ------------------------------------------------------------------------
     def _resize(self, rows: int, width_non: int) -> None:
@@ -356,6 +421,9 @@ class Lockstep:
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         obstacle = ep._obstacle
+        floor_first = self._floor_first
+        safe = self._grid.safe
+        xa = ep.qpos_adr
         ended: list[int] = []
         term = spec.terminate_on_collision
         for i in act:
@@ -363,21 +431,32 @@ class Lockstep:
             d = s.data
             c = s.ctrl
             c[0], c[1] = speeds[i]
+            q = s.qpos
             try:
-                step2(m, d)
+                # the contacts checked below are found at the start of the last substep:
+                # note where the robot is then
                 if more:
-                    step(m, d, more)
+                    step2(m, d)
+                    if more > 1:
+                        step(m, d, more - 1)
+                    x, y = q[xa], q[xa + 1]
+                    step(m, d, 1)
+                else:
+                    x, y = q[xa], q[xa + 1]
+                    step2(m, d)
             except mujoco.FatalError as exc:
                 log.warning("MuJoCo error in a rollout: %s", exc)
                 s.failed = True
-            # contacts of the last substep; a floor contact has the floor (a plane, the lowest
-            # geom type) as geom1, so only contacts without it need the full check
-            if not s.collided and d.ncon:
-                con = d.contact
-                if any(con.geom1.tolist()):
-                    s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
-                    if s.collided and term:
-                        ended.append(i)
+                continue
+            if s.collided or not d.ncon or safe(x, y):
+                continue
+            con = d.contact
+            # a floor contact has the floor (a plane, the lowest geom type) as geom1
+            if floor_first and not any(con.geom1.tolist()):
+                continue
+            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+            if s.collided and term:
+                ended.append(i)
         # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
         opt = m.opt
         flags = opt.disableflags
@@ -390,8 +469,10 @@ class Lockstep:
                 except mujoco.FatalError as exc:
                     log.warning("MuJoCo error in a rollout: %s", exc)
                     s.failed = True
+                # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
+                # checks qpos and qvel right after the integration
                 w = s.warning
-                if s.failed or w[3] or w[4] or w[5] or not math.isfinite(s.qpos[0]):
+                if s.failed or w[3] or w[4] or w[5]:
                     s.failed = True
                     ended.append(i)
         finally:

@@ -236,6 +236,30 @@ def test_elementwise_numpy_does_not_depend_on_array_shape():
         assert np.array_equal(np.dot(wb, buf), np.dot(wb, rows[3, :len(buf)]))
 
 
+def test_safe_grid_never_hides_a_contact():
+    """Where SafeGrid skips the contact search, no robot geom may touch a wall or obstacle:
+    random poses (tilted too) all over the arena, many of them in contact."""
+    spec = load_spec("obstacle_test")
+    eng = Lockstep(spec, slots=1)
+    ep, grid, model = eng.episode, eng._grid, eng.model
+    d = mujoco.MjData(model)
+    rng = np.random.default_rng(2)
+    a = ep.qpos_adr
+    touching = hidden = 0
+    for _ in range(4000):
+        x, y = rng.uniform(-0.52, 0.52, 2)
+        quat = np.concatenate(([1.0], rng.normal(0, 0.15, 3) * [1, 1, 0] + [0, 0, rng.normal()]))
+        mujoco.mj_resetData(model, d)
+        d.qpos[a:a + 3] = (x, y, rng.uniform(-0.002, 0.01))
+        d.qpos[a + 3:a + 7] = quat / np.linalg.norm(quat)
+        mujoco.mj_forward(model, d)
+        if ep._collision(d):
+            touching += 1
+            hidden += grid.safe(x, y)
+    assert touching > 300 and hidden == 0
+    assert 0.04 < grid.reach < 0.07
+
+
 # -- failures ---------------------------------------------------------------------------------
 
 def unstable_spec():
