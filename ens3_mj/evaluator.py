@@ -39,6 +39,7 @@ from multiprocessing.connection import Connection, wait
 import mujoco
 import numpy as np
 
+from .arenas import clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network
@@ -104,27 +105,6 @@ class RolloutResult:
     trace: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def clearance_grid(arena: dict, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """`arenas.clearance` on arrays of points: free distance to the nearest wall or obstacle."""
-    half = float(arena.get("size", 1.0)) / 2
-    best = np.minimum(half - np.abs(x), half - np.abs(y))
-    for ob in arena.get("obstacles") or []:
-        ox, oy = ob["pos"]
-        if ob["shape"] == "cylinder":
-            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
-        else:
-            yaw = math.radians(float(ob.get("yaw", 0.0)))
-            c, s_ = math.cos(yaw), math.sin(yaw)
-            lx = c * (x - ox) + s_ * (y - oy)
-            ly = -s_ * (x - ox) + c * (y - oy)
-            hx, hy = ob["size"]
-            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
-            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
-                np.maximum(qx, qy), 0.0)
-        best = np.minimum(best, d)
-    return best
-
-
 class SafeGrid:
     """Cells of the arena where the robot cannot touch a wall or an obstacle, so the contact
     list need not be searched: every robot geom lies within `reach` of the robot's root
@@ -148,8 +128,9 @@ class SafeGrid:
         self.inv = 1.0 / h
         centres = self.x0 + (np.arange(n) + 0.5) * h
         cx, cy = np.meshgrid(centres, centres, indexing="ij")
-        free = clearance_grid(spec.arena, cx, cy) > self.reach + h * math.sqrt(0.5) + margin
-        self.cells = bytes(free.astype(np.uint8).ravel())
+        clear = clearance_many(spec.arena, np.stack((cx.ravel(), cy.ravel()), axis=1))
+        free = clear > self.reach + h * math.sqrt(0.5) + margin
+        self.cells = bytes(free.astype(np.uint8))  # row-major: cell (ix, iy) at ix * n + iy
 
     def safe(self, x: float, y: float) -> bool:
         u = (x - self.x0) * self.inv
