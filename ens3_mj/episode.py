@@ -39,6 +39,24 @@ from .sensors import (
 ROBOT = "khepera/"
 
 
+def step_reward(light_task: bool, weights: tuple[float, float, float], motors: np.ndarray,
+                light: np.ndarray) -> np.ndarray:
+    """The per-step fitness term: F1's M0 + M1, or F2's alpha*M + beta*(1 - dM) + gamma*(1 - P_ls).
+
+    Vectorised over leading axes (motors (..., 2), light (..., 8)), so the composer task, the
+    batched evaluator and the transfer check score with this one function.
+    """
+    motors = np.asarray(motors, dtype=float)
+    m0, m1 = motors[..., 0], motors[..., 1]
+    if not light_task:
+        return m0 + m1
+    alpha, beta, gamma = weights
+    big = np.abs(m0) + np.abs(m1)
+    dm = np.abs(np.abs(m0) - np.abs(m1))
+    p_ls = np.minimum(np.maximum((np.asarray(light).min(axis=-1) - 50.0) / 450.0, 0.0), 1.0)
+    return alpha * big + beta * (1.0 - dm) + gamma * (1.0 - p_ls)
+
+
 def episode_seed(env_seed: int) -> int:
     """The episode seed the task draws for the first episode of `ens3_mj.load(task, env_seed)`."""
     return int(np.random.RandomState(env_seed).randint(2**31 - 1))
@@ -92,9 +110,7 @@ class Episode:
         if self.n_lamps and arena.get("lamp_motion") is not None:
             lamp0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "lamp0")
             self.lamp_mocap = int(model.body_mocapid[lamp0])
-        self.alpha = spec.fitness.get("alpha", 0.0)
-        self.beta = spec.fitness.get("beta", 0.0)
-        self.gamma = spec.fitness.get("gamma", 0.0)
+        self.weights = tuple(spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
         self.light_task = spec.experiment == "light"
         # episode state
         self.t = 0
@@ -166,14 +182,7 @@ class Episode:
         self.t += 1
         self._read(data)
         self.collided = self.collided or self._collision(data)
-        m0, m1 = self.motors
-        if self.light_task:
-            big = abs(m0) + abs(m1)
-            dm = abs(abs(m0) - abs(m1))
-            p_ls = min(max((self.light.min() - 50.0) / 450.0, 0.0), 1.0)
-            self.reward = self.alpha * big + self.beta * (1.0 - dm) + self.gamma * (1.0 - p_ls)
-        else:
-            self.reward = m0 + m1
+        self.reward = float(step_reward(self.light_task, self.weights, self.motors, self.light))
         self.fitness += self.reward
 
     def done(self) -> bool:

@@ -43,7 +43,7 @@ from .arenas import clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network
-from .episode import Episode, episode_seed
+from .episode import Episode, episode_seed, step_reward
 from .sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
@@ -142,6 +142,15 @@ class SafeGrid:
 def _warn_failed(result: RolloutResult, seed: int) -> None:
     log.warning("rollout went numerically unstable at step %d (seed %d); scored as failed "
                 "(fitness %g)", result.steps, seed, result.fitness)
+
+
+def _finished(results: Sequence[RolloutResult | None], seed: int) -> list[RolloutResult]:
+    """The collected results in genome order, with a warning for each failed rollout."""
+    out = [r for r in results if r is not None]
+    for r in out:
+        if r.failed:
+            _warn_failed(r, seed)
+    return out
 
 
 # -- the lockstep engine -----------------------------------------------------------------------
@@ -475,15 +484,7 @@ class Lockstep:
             self._prox = self._prox_mixed(act)
         if self.sense_light:
             self._sense_light(act, lgain)
-        m0, m1 = motors[:, 0], motors[:, 1]
-        if ep.light_task:
-            light = self._light
-            big = np.abs(m0) + np.abs(m1)
-            dm = np.abs(np.abs(m0) - np.abs(m1))
-            p_ls = np.minimum(np.maximum((light.min(axis=1) - 50.0) / 450.0, 0.0), 1.0)
-            reward = ep.alpha * big + ep.beta * (1.0 - dm) + ep.gamma * (1.0 - p_ls)
-        else:
-            reward = m0 + m1
+        reward = step_reward(ep.light_task, ep.weights, motors, self._light)
         self._fitness += reward
         if self._tracing:
             for i in act:
@@ -796,11 +797,7 @@ class PoolEvaluator:
                 feed(w)
             for w in self._pool:
                 feed(w)
-        out = [r for r in results if r is not None]
-        for r in out:
-            if r.failed:
-                _warn_failed(r, seed)
-        return out
+        return _finished(results, seed)
 
     def _replace(self, w: _Worker, queue: deque, deaths: dict[int, int]) -> None:
         lost = sorted(w.inflight)
@@ -910,11 +907,7 @@ class RayEvaluator:
                         chunks.appendleft(c2)
                 self.actors[a] = self._new_actor()
             top_up(a)
-        out = [r for r in results if r is not None]
-        for r in out:
-            if r.failed:
-                _warn_failed(r, seed)
-        return out
+        return _finished(results, seed)
 
     def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
         return [r.fitness for r in self.run(genomes, seed)]

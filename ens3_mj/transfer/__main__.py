@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ import numpy as np
 from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
+from ..episode import step_reward
 from ..errors import UserError, run_cli
 from ..evaluator import Rollout, network_inputs
 from .loop import LoopResult, run_loop
@@ -66,14 +66,8 @@ class GenomeController:
 
 def step_fitness(spec: TaskSpec, motors: np.ndarray, light: np.ndarray) -> np.ndarray:
     """Per-step fitness terms from motor signals (T, 2) and light readings (T, 8), as in sim."""
-    m0, m1 = motors[:, 0], motors[:, 1]
-    if spec.experiment == "obstacle":
-        return m0 + m1
-    f = spec.fitness
-    big = np.abs(m0) + np.abs(m1)
-    dm = np.abs(np.abs(m0) - np.abs(m1))
-    p_ls = np.clip((light.min(axis=1) - 50.0) / 450.0, 0.0, 1.0)
-    return f["alpha"] * big + f["beta"] * (1 - dm) + f["gamma"] * (1 - p_ls)
+    weights = tuple(spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
+    return step_reward(spec.experiment == "light", weights, motors, light)
 
 
 def dead_reckoning(start: tuple[float, float, float], odometry: np.ndarray) -> np.ndarray:
@@ -244,4 +238,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    run_cli(main)
