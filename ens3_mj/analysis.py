@@ -101,11 +101,9 @@ def front_lamp(pose: tuple[float, float, float], lamps: np.ndarray) -> int:
 def lamp_approach(genome: Genome, spec: TaskSpec, starts: int = 20, seed: int = 0,
                   radius: float = 0.10) -> list[Approach]:
     """Run `genome` from `starts` random starts and measure how it approaches the lamps."""
-    rollout = Rollout(spec)
+    seeds = [seed + k for k in range(starts)]
     out = []
-    for k in range(starts):
-        s = seed + k
-        r = rollout.run(genome, s, trace=True)
+    for s, r in zip(seeds, Rollout(spec).run_starts(genome, seeds, trace=True), strict=True):
         dist = _lamp_distance(r)
         nearest = dist.min(axis=1)
         hit = np.flatnonzero(nearest < radius)

@@ -596,6 +596,23 @@ class Rollout:
             _warn_failed(result, seed)
         return result
 
+    def run_starts(self, genome: Genome, seeds: Sequence[int], trace: bool = False
+                   ) -> list[RolloutResult]:
+        """`run(genome, seed)` for every seed, stepped together in one batch (analysis over many
+        starts costs about a quarter of one-by-one rollouts; the numbers are the same)."""
+        engine = Lockstep(self.spec, model=self.model, noise=self.engine.noise,
+                          slots=len(seeds))
+        for k, seed in enumerate(seeds):
+            engine.submit(k, genome, seed, trace)
+        out: list[RolloutResult | None] = [None] * len(seeds)
+        while engine.busy:
+            for k, res in engine.step():
+                out[k] = res  # type: ignore[index]
+        for res, seed in zip(out, seeds, strict=True):
+            if res is not None and res.failed:
+                _warn_failed(res, seed)
+        return out  # type: ignore[return-value]
+
 
 # -- population evaluation -------------------------------------------------------------------
 

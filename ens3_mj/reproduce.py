@@ -95,8 +95,7 @@ def spec_steps(task: str, steps: int) -> TaskSpec:
 
 
 def evaluate_starts(genome: Genome, spec: TaskSpec, starts: int, seed0: int = 1000):
-    rollout = Rollout(spec)
-    return [rollout.run(genome, seed0 + k, trace=True) for k in range(starts)]
+    return Rollout(spec).run_starts(genome, [seed0 + k for k in range(starts)], trace=True)
 
 
 def median(xs: list[float]) -> float:

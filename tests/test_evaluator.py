@@ -166,6 +166,22 @@ def test_mixed_seeds_in_one_batch():
     assert got == ref
 
 
+@pytest.mark.parametrize("task", ["obstacle", "light_two"])
+def test_run_starts_equals_one_rollout_per_start(task):
+    spec = load_spec(task, ["steps=120"])
+    genome = evolved_genome(spec)
+    ro = Rollout(spec)
+    seeds = [7, 3, 12, 7]
+    ref = [ro.run(genome, s, trace=True) for s in seeds]
+    got = ro.run_starts(genome, seeds, trace=True)
+    assert len(got) == len(seeds)
+    for a, b in zip(ref, got, strict=True):
+        assert (a.fitness, a.steps, a.collided) == (b.fitness, b.steps, b.collided)
+        assert np.array_equal(a.trace["pose"], b.trace["pose"])
+        assert np.array_equal(a.trace["light"], b.trace["light"])
+    assert not np.array_equal(got[0].trace["pose"], got[1].trace["pose"])  # starts differ
+
+
 def test_evaluate_keeps_genome_order():
     spec = load_spec("obstacle", ["steps=200"])
     pop = population(spec, 8)
