@@ -68,8 +68,7 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     gens = s.scale[task]["generations"]
     hist = out / "history.csv"
     if hist.is_file() and len(hist.read_text().splitlines()) - 1 >= gens:
-        return out, float("nan")
-    t0 = time.perf_counter()
+        return out, run_wall_seconds(out)
     if (out / "checkpoint.json").is_file():
         code = evolve([f"resume={out}", f"workers={s.workers}"])
     else:
@@ -80,7 +79,16 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
                        "log.replay_every=10", *extra])
     if code != 0:
         raise UserError(f"evolution of {task} seed {seed} stopped (exit {code}); rerun to resume")
-    return out, time.perf_counter() - t0
+    return out, run_wall_seconds(out)
+
+
+def run_wall_seconds(run: Path) -> float:
+    """Evolution wall time of a run directory (its timing.csv; resumed parts add up)."""
+    path = run / "timing.csv"
+    if not path.is_file():
+        return float("nan")
+    rows = path.read_text().splitlines()[1:]
+    return sum(float(r.split(",")[1]) for r in rows if r)
 
 
 def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
@@ -337,7 +345,8 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
                   "steps instead of the paper's 5000 (population and generations as in the "
                   "paper); the behaviour metrics below use the steps they state.", ""]
     if timings:
-        lines += ["Evolution wall time (this run of the command; reused runs are not timed):", ""]
+        lines += ["Evolution wall time of each run (sum of its timing.csv; workers=2 unless the "
+                  "run's config.yaml says otherwise):", ""]
         lines += [f"- {k}: {v / 60:.1f} min" for k, v in timings.items() if v == v]
         lines.append("")
     for c in sorted(results):
@@ -348,6 +357,9 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
         lines += [f"## Claim {c}: {titles[c]} — {verdict}", "", f"Metric: {r['metric']}.", "",
                   table(r["rows"]), ""]
     lines += ["## Figures", ""] + [f"![{m}]({s.docs.as_posix()}/{m})" for m in made]
+    notes = s.docs / "discussion.md"  # hand-written reading of the numbers, kept across reruns
+    if notes.is_file():
+        lines += ["", notes.read_text().rstrip()]
     s.report.write_text("\n".join(lines) + "\n")
     (s.docs / "results.json").write_text(json.dumps(results, indent=1, default=str))
 
@@ -358,6 +370,10 @@ def parse(argv: list[str]) -> Settings:
         if "=" not in a:
             raise UserError(f"argument {a!r} is not key=value; see --help")
         k, v = a.split("=", 1)
+        if k in ("seeds", "workers", "evolve_steps", "claims") and not all(
+                x.strip().isdigit() for x in v.split(",")):
+            raise UserError(f"{k}={v!r}: give " + ("comma-separated claim numbers, e.g. "
+                            "claims=1,4" if k == "claims" else "a whole number, e.g. seeds=3"))
         if k == "seeds":
             s.seeds = int(v)
         elif k == "claims":

@@ -1,0 +1,53 @@
+"""The reproduce command end to end on a tiny scale (quick=true): real evolution, real rollouts,
+a report whose numbers come from the run directories it names."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+from ens3_mj.reproduce import main
+
+
+def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_path):
+    runs, docs, report = tmp_path / "runs", tmp_path / "docs", tmp_path / "REPORT.md"
+    docs.mkdir()
+    (docs / "discussion.md").write_text("## What we learned\n\nhand-written notes\n")
+    args = ["quick=true", "seeds=1", f"runs={runs}", f"docs={docs}", f"report={report}",
+            "workers=1"]
+    assert main(args) == 0
+    text = report.read_text()
+    for c in range(1, 8):
+        assert f"## Claim {c}:" in text
+    assert text.rstrip().endswith("hand-written notes")  # the discussion survives a rerun
+    assert "obstacle seed 0:" in text and "light seed 0:" in text  # evolution wall times
+    for fig in ("fig1_obstacle", "fig1_light", "fig2", "fig3", "fig4", "fig5"):
+        assert (docs / f"{fig}.png").stat().st_size > 5000
+    results = json.loads((docs / "results.json").read_text())
+    with open(runs / "obstacle-seed0" / "history.csv") as f:
+        hist = list(csv.DictReader(f))
+    assert len(hist) == 12
+    row = results["1"]["rows"][0]
+    assert row["best_F1_last"] == float(hist[-1]["best_task_fitness"])
+    assert 0.0 <= row["coverage_last"] <= 1.0
+    assert row["starts"] == 2
+    light = results["4"]["rows"][0]
+    assert 0.0 <= light["reach_fraction"] <= 1.0 and light["generation"] == 7
+    transfer = results["7"]["rows"]
+    assert [r["run"] for r in transfer] == ["light-seed0", "obstacle-seed0"]
+    assert all(r["robot_fitness"] >= 0 for r in transfer)
+    # a second call reuses the finished runs (no evolution) and keeps earlier claims
+    before = (runs / "obstacle-seed0" / "history.csv").stat().st_mtime_ns
+    assert main([*args, "claims=6"]) == 0
+    assert (runs / "obstacle-seed0" / "history.csv").stat().st_mtime_ns == before
+    assert "## Claim 7:" in report.read_text()
+
+
+def test_bad_arguments_give_one_line_and_exit_2():
+    for bad in ("seeds=three", "claims=9", "colour=red"):
+        p = subprocess.run([sys.executable, "-m", "ens3_mj.reproduce", bad],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2, bad
+        assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
