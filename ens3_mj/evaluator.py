@@ -598,8 +598,8 @@ class Rollout:
 
     def run_starts(self, genome: Genome, seeds: Sequence[int], trace: bool = False
                    ) -> list[RolloutResult]:
-        """`run(genome, seed)` for every seed, stepped together in one batch (analysis over many
-        starts costs about a quarter of one-by-one rollouts; the numbers are the same)."""
+        """`run(genome, seed)` for every seed, stepped together in one batch: the same numbers,
+        1.6x (obstacle) to 3x (light) faster than one by one with traces (BENCHMARKS.md)."""
         engine = Lockstep(self.spec, model=self.model, noise=self.engine.noise,
                           slots=len(seeds))
         for k, seed in enumerate(seeds):
