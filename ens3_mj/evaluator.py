@@ -307,7 +307,11 @@ class Lockstep:
         """Evaluate `genomes` on seed `seed`; results in the order of `genomes`."""
         for i, g in enumerate(genomes):
             self.submit(i, g, seed, trace)
-        out: list[RolloutResult | None] = [None] * len(genomes)
+        return self.drain(len(genomes))
+
+    def drain(self, n: int) -> list[RolloutResult]:
+        """Step until every submitted episode has ended; results by key 0..n-1."""
+        out: list[RolloutResult | None] = [None] * n
         while self.busy:
             for key, res in self.step():
                 out[key] = res  # type: ignore[index]
@@ -604,14 +608,11 @@ class Rollout:
                           slots=len(seeds))
         for k, seed in enumerate(seeds):
             engine.submit(k, genome, seed, trace)
-        out: list[RolloutResult | None] = [None] * len(seeds)
-        while engine.busy:
-            for k, res in engine.step():
-                out[k] = res  # type: ignore[index]
+        out = engine.drain(len(seeds))
         for res, seed in zip(out, seeds, strict=True):
-            if res is not None and res.failed:
+            if res.failed:
                 _warn_failed(res, seed)
-        return out  # type: ignore[return-value]
+        return out
 
 
 # -- population evaluation -------------------------------------------------------------------
