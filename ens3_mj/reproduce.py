@@ -208,12 +208,14 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
         })
     passed = (median([r["reach_fraction"] for r in rows]) >= 0.9
               and median([r["mean_dist_2nd_half_m"] for r in rows]) < 0.15
+              and median([r["two_lamps_front_fraction"] for r in rows]) >= 0.9
               and median([r["moving_mean_dist_2nd_half_m"] for r in rows]) < 0.20)
     return {"rows": rows, "passed": passed,
             "metric": f"best of the last generation from {s.starts(20)} starts: within 10 cm "
                       "(>= 90 %), mean distance over the second half (< 15 cm); two lamps: "
-                      "share going first to the lamp closest in front; moving lamp: mean "
-                      "distance over the second half (< 20 cm)"}
+                      "share of the starts that reach a lamp going first to the one closest in "
+                      "front (>= 90 %); moving lamp: mean distance over the second half "
+                      "(< 20 cm); every part must hold"}
 
 
 def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
