@@ -49,6 +49,8 @@ def turning_radius(pose: np.ndarray, window: int = 25) -> float:
     """Median radius (m) of the path: arc length / heading change over windows of steps.
 
     0 means turning on the spot; a straight line gives a large value (capped at 100 m).
+    Windows in which the robot stands still (under 1 mm and 0.05 rad) say nothing about a
+    curve and are left out; a path that never moves gives NaN.
     """
     pose = np.asarray(pose)
     xy, yaw = pose[:, :2], np.unwrap(pose[:, 2])
@@ -57,6 +59,8 @@ def turning_radius(pose: np.ndarray, window: int = 25) -> float:
         b = a + window
         arc = np.sum(np.linalg.norm(np.diff(xy[a:b + 1], axis=0), axis=1))
         turn = abs(yaw[b] - yaw[a])
+        if arc < 1e-3 and turn < 0.05:
+            continue
         radii.append(min(arc / turn, 100.0) if turn > 1e-9 else 100.0)
     return float(np.median(radii)) if radii else math.nan
 
@@ -75,7 +79,7 @@ class Approach:
     seed: int
     reached: bool  # came within `radius` of a lamp
     first_lamp: int  # index of the lamp reached first (-1: none)
-    front_lamp: int  # index of the lamp closest in front at the start
+    front_lamp: int  # index of the lamp closest in front at the start (-1: none in front)
     min_distance: float
     mean_distance_second_half: float
     path: np.ndarray
@@ -88,14 +92,14 @@ def _lamp_distance(result: RolloutResult) -> np.ndarray:
 
 
 def front_lamp(pose: tuple[float, float, float], lamps: np.ndarray) -> int:
-    """The lamp closest among those within +-90 degrees of the heading (else the closest)."""
+    """The closest lamp among those within +-90 degrees of the heading; -1 when none is."""
     x, y, yaw = pose
     d = np.hypot(lamps[:, 0] - x, lamps[:, 1] - y)
     bearing = np.arctan2(lamps[:, 1] - y, lamps[:, 0] - x) - yaw
     ahead = np.cos(bearing) > 0
-    if ahead.any():
-        d = np.where(ahead, d, np.inf)
-    return int(np.argmin(d))
+    if not ahead.any():
+        return -1
+    return int(np.argmin(np.where(ahead, d, np.inf)))
 
 
 def lamp_approach(genome: Genome, spec: TaskSpec, starts: int = 20, seed: int = 0,

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from .analysis import (
     ablate,
@@ -92,10 +93,16 @@ def run_wall_seconds(run: Path) -> float:
 
 
 def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
-    """Best genome of `generation`, or of the last generation when the run is shorter."""
-    files = sorted((run / "genomes").glob("gen_*.json"))
-    g = min(generation, len(files) - 1)
-    return g, Genome.load(files[g])
+    """Best genome of `generation` (counted from 0, as in history.csv), or of the last
+    generation when the run is shorter."""
+    last = max(int(f.stem[4:]) for f in (run / "genomes").glob("gen_*.json"))
+    g = min(generation, last)
+    return g, Genome.load(run / "genomes" / f"gen_{g:04d}.json")
+
+
+def run_steps(run: Path) -> int:
+    """Control steps per evaluation the run was evolved with (its config.yaml)."""
+    return int(yaml.safe_load((run / "config.yaml").read_text())["steps"])
 
 
 def spec_steps(task: str, steps: int) -> TaskSpec:
@@ -128,30 +135,36 @@ def claim_1(runs: list[Path], s: Settings) -> dict[str, Any]:
         g35, genome35 = gen_genome(run, 35)
         glast, genome_last = gen_genome(run, 10**9)
         res = evaluate_starts(genome_last, spec, s.starts(5))
-        cov = [coverage(r.trace["pose"], spec.arena) for r in res]
         res35 = evaluate_starts(genome35, spec, s.starts(5))
         rows.append({
             "run": run.name,
-            "best_F1_gen35": float(h["best_task_fitness"][min(35, len(h["generation"]) - 1)]),
-            "best_F1_last": float(h["best_task_fitness"][-1]),
+            "best_F1_gen35": float(h["best_task_fitness"][g35]),
+            "best_F1_last": float(h["best_task_fitness"][glast]),
+            "F1_max": 2 * run_steps(run),
             "last_generation": glast,
-            "collisions_last": sum(r.collided for r in res), "starts": len(res),
-            "mean_F1_last": float(np.mean([r.fitness for r in res])),
-            "coverage_last": median(cov),
             "collisions_gen35": sum(r.collided for r in res35),
             "coverage_gen35": median([coverage(r.trace["pose"], spec.arena) for r in res35]),
+            "collisions_last": sum(r.collided for r in res), "starts": len(res),
+            "mean_F1_last": float(np.mean([r.fitness for r in res])),
+            "coverage_last": median([coverage(r.trace["pose"], spec.arena) for r in res]),
         })
-    passed = (median([r["coverage_last"] for r in rows]) >= 0.70
-              and all(r["collisions_last"] == 0 for r in rows))
+    passed = all(median([r[f"collisions_{g}"] for r in rows]) == 0
+                 and median([r[f"coverage_{g}"] for r in rows]) >= 0.70
+                 for g in ("gen35", "last"))
     return {"rows": rows, "passed": passed,
-            "metric": "best F1 at gen 35 / last; collisions and coverage (5 cm cells) of the last "
-                      f"best over {s.starts(5)} starts of {spec.steps} steps"}
+            "metric": "best F1 (from history.csv, of F1_max) at generation 35 and the last; the "
+                      f"bests of both re-run from {s.starts(5)} starts of {spec.steps} steps: "
+                      "collisions and median coverage of the free 5 cm cells. Holds when, for "
+                      "generation 35 and the last alike, the median over seeds has no collision "
+                      "and covers >= 70 %"}
 
 
 def claim_2(runs: list[Path], s: Settings) -> dict[str, Any]:
     """Raised deletion probabilities shrink the networks while performance stays."""
     spec = spec_steps("obstacle", s.steps("obstacle"))
-    a, b = (5, 10) if s.quick else (50, 150)
+    # the deletion probabilities rise at generation 50: compare its last generation before
+    # (49: every earlier network was bred with the low ones) with generation 150
+    a, b = (5, 10) if s.quick else (49, 150)
     rows = []
     for run in runs:
         ga, genome_a = gen_genome(run, a)
@@ -196,15 +209,17 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
         one = lamp_approach(genome, spec_steps("light", steps), s.starts(20), seed=2000)
         two = lamp_approach(genome, spec_steps("light_two", steps), s.starts(20), seed=3000)
         mov = lamp_approach(genome, spec_steps("light_moving", steps), s.starts(5), seed=4000)
-        reached_two = [a for a in two if a.reached]
+        front = [a for a in two if a.front_lamp >= 0]  # starts with a lamp in front
         rows.append({
             "run": run.name, "generation": g,
             "reach_fraction": sum(a.reached for a in one) / len(one),
-            "mean_dist_2nd_half_m": median([a.mean_distance_second_half for a in one]),
-            "two_lamps_front_fraction": (sum(a.first_lamp == a.front_lamp for a in reached_two)
-                                         / max(len(reached_two), 1)),
-            "two_lamps_reached": f"{len(reached_two)}/{len(two)}",
-            "moving_mean_dist_2nd_half_m": median([a.mean_distance_second_half for a in mov]),
+            "mean_dist_2nd_half_m": float(np.mean([a.mean_distance_second_half for a in one])),
+            "two_lamps_front_fraction": (sum(a.first_lamp == a.front_lamp for a in front)
+                                         / max(len(front), 1)),
+            "two_lamps_reached": f"{sum(a.reached for a in two)}/{len(two)}",
+            "two_lamps_starts_with_one_in_front": len(front),
+            "moving_mean_dist_2nd_half_m": float(np.mean([a.mean_distance_second_half
+                                                          for a in mov])),
         })
     passed = (median([r["reach_fraction"] for r in rows]) >= 0.9
               and median([r["mean_dist_2nd_half_m"] for r in rows]) < 0.15
@@ -212,10 +227,12 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
               and median([r["moving_mean_dist_2nd_half_m"] for r in rows]) < 0.20)
     return {"rows": rows, "passed": passed,
             "metric": f"best of the last generation from {s.starts(20)} starts: within 10 cm "
-                      "(>= 90 %), mean distance over the second half (< 15 cm); two lamps: "
-                      "share of the starts that reach a lamp going first to the one closest in "
-                      "front (>= 90 %); moving lamp: mean distance over the second half "
-                      "(< 20 cm); every part must hold"}
+                      "(>= 90 %), mean over starts of the mean distance over the second half "
+                      "(< 15 cm); two lamps: of the starts with a lamp within 90 degrees of the "
+                      "heading, the share that reaches the closest such lamp first (a start "
+                      "that reaches none counts against; >= 90 %); moving lamp: mean distance "
+                      "over the second half (< 20 cm); medians over seeds; every part must "
+                      "hold"}
 
 
 def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
@@ -234,12 +251,14 @@ def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
         rows.append({"run": run.name, "radius_dark_m": r_dark, "radius_ablated_dark_m": r_cut,
                      "ablated_reach_fraction": sum(a.reached for a in lit) / len(lit),
                      "proximity_synapses_cut": genome.n_synapses - cut.n_synapses})
-    passed = (median([r["radius_ablated_dark_m"] for r in rows]) < 0.03
+    passed = (median([r["radius_dark_m"] for r in rows]) >= 0.10
+              and median([r["radius_ablated_dark_m"] for r in rows]) < 0.03
               and median([r["ablated_reach_fraction"] for r in rows]) >= 0.9)
     return {"rows": rows, "passed": passed,
-            "metric": "median turning radius in the dark (3 starts), with and without the "
-                      "synapses from the proximity inputs (< 3 cm ablated); ablated reach "
-                      "fraction with the lamp"}
+            "metric": "median turning radius in the dark (3 starts), intact (a wide curve: "
+                      ">= 10 cm) and without the synapses from the proximity inputs (on the "
+                      "spot: < 3 cm); the ablated robot's reach fraction with the lamp (>= 90 "
+                      "%); medians over seeds"}
 
 
 def claim_6(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, Any]:
@@ -260,9 +279,14 @@ def claim_6(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, A
                      "with_hysteresis": sum(x.bistable is not None
                                             for x in self_excitatory(genome)
                                             if x.neuron in genome.hidden)})
+    with_h = {t: sum(r["with_hysteresis"] > 0 for r in rows if r["run"].startswith(t))
+              for t in ("obstacle", "light")}
     return {"rows": rows, "passed": None,
             "metric": "sizes of the reported bests; hidden neurons with a positive self-loop "
-                      "and how many have a bistable (hysteresis) input interval (w > 1)"}
+                      "and how many have a bistable (hysteresis) input interval (w > 1; "
+                      "structural: whether a run drives the neuron through the interval is not "
+                      f"checked). Runs with hysteresis: obstacle {with_h['obstacle']} of "
+                      f"{len(obstacle)}, light {with_h['light']} of {len(light)}"}
 
 
 def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, Any]:
@@ -284,10 +308,13 @@ def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, A
                          "fitness_ratio": rep["fitness_ratio"],
                          "path_divergence_mean_m": rep["path_divergence_m"]["mean"],
                          "overruns": rep["robot"]["overruns"]})
-    passed = median([r["fitness_ratio"] for r in rows]) >= 0.9
+    passed = all(median([r["fitness_ratio"] for r in rows if r["run"].startswith(t)]) >= 0.9
+                 for t in ("light", "obstacle"))
     return {"rows": rows, "passed": passed,
             "metric": f"fitness on the virtual Khepera over the serial protocol at 38400 baud "
-                      f"/ simulated fitness, {duration} s from matching starts (>= 0.9)"}
+                      f"/ simulated fitness, {duration} s from one matching start; the median "
+                      "over seeds must be >= 0.9 for the light seekers and the obstacle "
+                      "avoiders each"}
 
 
 # -- report ----------------------------------------------------------------------------------
@@ -305,7 +332,7 @@ def figures(obstacle: list[Path], light: list[Path], s: Settings) -> list[str]:
     s.docs.mkdir(parents=True, exist_ok=True)
     made = []
     fig_performance(obstacle, "Fig. 1: obstacle avoidance, best F1 per generation",
-                    s.docs / "fig1_obstacle.png", 2 * s.steps("obstacle"))
+                    s.docs / "fig1_obstacle.png", 2 * run_steps(obstacle[0]))
     fig_performance(light, "Light seeking, best F2 per generation", s.docs / "fig1_light.png")
     made += ["fig1_obstacle.png", "fig1_light.png"]
     g, genome = gen_genome(obstacle[0], 10 if s.quick else 150)
@@ -426,15 +453,24 @@ def main(argv: list[str]) -> int:
             timings[f"light seed {seed}"] = t
     results: dict[int, dict] = {}
     cached = s.docs / "results.json"
+    names = {t: [(s.runs / f"{t}-seed{k}").as_posix() for k in range(s.seeds)]
+             for t in ("obstacle", "light")}
+    used = {c: names["obstacle"] if c <= 3 else names["light"] if c <= 5
+            else names["obstacle"] + names["light"] for c in range(1, 8)}
     if cached.is_file():  # claims measured by an earlier call on the same runs are kept
-        results = {int(k): v for k, v in json.loads(cached.read_text()).items()}
+        for k, v in json.loads(cached.read_text()).items():
+            if v.get("runs") == used[int(k)]:
+                results[int(k)] = v
+            elif int(k) not in s.claims:
+                print(f"claim {k}: measured on other runs earlier; left out (add it to claims=)",
+                      file=sys.stderr)
     funcs = {1: lambda: claim_1(obstacle, s), 2: lambda: claim_2(obstacle, s),
              3: lambda: claim_3(obstacle, s), 4: lambda: claim_4(light, s),
              5: lambda: claim_5(light, s), 6: lambda: claim_6(obstacle, light, s),
              7: lambda: claim_7(obstacle, light, s)}
     for c in s.claims:
         t0 = time.perf_counter()
-        results[c] = funcs[c]()
+        results[c] = {**funcs[c](), "runs": used[c]}
         print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr)
     s.docs.mkdir(parents=True, exist_ok=True)

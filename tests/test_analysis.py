@@ -8,6 +8,7 @@ from ens3_mj.analysis import (
     ablate,
     coverage,
     free_cells,
+    front_lamp,
     lamp_approach,
     self_excitatory,
     turning_radius,
@@ -49,6 +50,18 @@ def test_turning_radius_straight_curve_spin():
     assert turning_radius(spin) < 1e-6
     line = np.stack([np.linspace(0, 1, 400), np.zeros(400), np.zeros(400)], axis=1)
     assert turning_radius(line) == 100.0
+    # standing still says nothing about a curve: those windows are left out
+    still = np.concatenate([np.zeros((400, 3)), circle])
+    assert abs(turning_radius(still) - 0.3) < 0.01
+    assert np.isnan(turning_radius(np.zeros((400, 3))))
+
+
+def test_front_lamp_is_the_closest_within_90_degrees_of_the_heading():
+    lamps = np.array([[0.3, -0.1], [-0.1, -0.05]])
+    assert front_lamp((0.0, 0.0, 0.0), lamps) == 0  # the closer one is behind
+    assert front_lamp((0.0, 0.0, np.pi), lamps) == 1
+    assert front_lamp((0.0, 0.0, np.pi / 2), lamps) == -1  # both behind
+    assert front_lamp((0.0, 0.0, -np.pi / 2), lamps) == 1  # both ahead: the closer
 
 
 def test_ablation_removes_exactly_the_group_synapses():

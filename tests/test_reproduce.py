@@ -35,6 +35,7 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     assert row["starts"] == 2
     light = results["4"]["rows"][0]
     assert 0.0 <= light["reach_fraction"] <= 1.0 and light["generation"] == 7
+    assert results["1"]["runs"] == [(runs / "obstacle-seed0").as_posix()]
     transfer = results["7"]["rows"]
     assert [r["run"] for r in transfer] == ["light-seed0", "obstacle-seed0"]
     assert all(r["robot_fitness"] >= 0 for r in transfer)
