@@ -8,6 +8,8 @@
 * `ablate`: delete every synapse leaving an input group, as section 4.2 does by hand.
 * `self_excitatory`: hidden neurons with a positive self-loop and their hysteresis interval
   (section 4.1).
+* `light_profile`: what the light sensors (and F2's light term) read as a robot facing the
+  lamp comes closer: where the brightest place is, so where a light seeker should stop.
 """
 
 from __future__ import annotations
@@ -16,13 +18,15 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from .arenas import ROBOT_RADIUS, clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import bistable_interval
-from .evaluator import Rollout, RolloutResult
+from .episode import Episode
+from .evaluator import Rollout, RolloutResult, compile_model
 
 GROUP_PREFIX = {"proximity": "ir", "light": "ls"}
 
@@ -143,3 +147,23 @@ def self_excitatory(genome: Genome) -> list[SelfExcitation]:
             b = genome.bias.get(n, 0.0)
             out.append(SelfExcitation(n, w, b, bistable_interval(w, b)))
     return out
+
+
+def light_profile(spec: TaskSpec, distances: np.ndarray) -> np.ndarray:
+    """F2's light term 1 - P_ls (noise-free) of a robot facing the first lamp with its centre
+    `distances` (m) away: the lamp stands above the sensors, so close to it the light falls
+    outside their +-60 degree acceptance and the brightest place is a ring around it."""
+    model = compile_model(spec)
+    data = mujoco.MjData(model)
+    ep = Episode(spec, model, noise=False)
+    a = ep.qpos_adr
+    lamp = np.asarray(spec.arena["lamps"][0]["pos"], dtype=float)
+    out = []
+    for r in np.asarray(distances, dtype=float):
+        mujoco.mj_resetData(model, data)
+        data.qpos[a:a + 3] = [lamp[0] - r, lamp[1], 0.0]  # facing +x, towards the lamp
+        data.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_forward(model, data)
+        reading = ep.sensors.light(data)
+        out.append(1.0 - (reading.min() - 50.0) / 450.0)
+    return np.array(out)

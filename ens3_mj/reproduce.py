@@ -23,6 +23,7 @@ from .analysis import (
     ablate,
     coverage,
     lamp_approach,
+    light_profile,
     self_excitatory,
     turning_radius,
     without_lamps,
@@ -221,6 +222,8 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
             "moving_mean_dist_2nd_half_m": float(np.mean([a.mean_distance_second_half
                                                           for a in mov])),
         })
+    ring = np.round(np.arange(0.03, 0.301, 0.005), 3)
+    brightest = float(ring[int(np.argmax(light_profile(spec_steps("light", steps), ring)))])
     passed = (median([r["reach_fraction"] for r in rows]) >= 0.9
               and median([r["mean_dist_2nd_half_m"] for r in rows]) < 0.15
               and median([r["two_lamps_front_fraction"] for r in rows]) >= 0.9
@@ -232,7 +235,8 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
                       "heading, the share that reaches the closest such lamp first (a start "
                       "that reaches none counts against; >= 90 %); moving lamp: mean distance "
                       "over the second half (< 20 cm); medians over seeds; every part must "
-                      "hold"}
+                      "hold. For reference: a robot facing the lamp reads the most light (F2's "
+                      f"light term is largest) with its centre {brightest * 100:.1f} cm from it"}
 
 
 def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:

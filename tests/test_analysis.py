@@ -10,6 +10,7 @@ from ens3_mj.analysis import (
     free_cells,
     front_lamp,
     lamp_approach,
+    light_profile,
     self_excitatory,
     turning_radius,
     without_lamps,
@@ -102,3 +103,12 @@ def test_self_excitatory_neurons_and_hysteresis():
     assert set(found) == {18, 19}
     assert found[18].bistable is not None and found[18].bistable[0] < 0 < found[18].bistable[1]
     assert found[19].bistable is None
+
+
+def test_light_profile_is_brightest_on_a_ring_around_the_raised_lamp():
+    spec = load_spec("light")
+    r = np.arange(0.03, 0.30, 0.01)
+    prof = light_profile(spec, r)
+    best = r[int(np.argmax(prof))]
+    assert 0.08 <= best <= 0.14  # the bulb is 40 mm up: too close, it leaves the +-60 deg cone
+    assert prof[0] < 0.1 < prof.max() and prof[-1] < prof.max()
