@@ -308,7 +308,10 @@ def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, A
                              "port": "virtual", "seed": "7", "duration": duration,
                              "baud": "38400"})
             rows.append({"run": run.name, "sim_fitness": rep["sim"]["fitness"],
+                         "sim_fitness_contact_rule": rep["sim"]["fitness_contact_rule"],
+                         "sim_saturated_steps": rep["sim"]["saturated_front_steps"],
                          "robot_fitness": rep["robot"]["fitness"],
+                         "robot_saturated_steps": rep["robot"]["saturated_front_steps"],
                          "fitness_ratio": rep["fitness_ratio"],
                          "path_divergence_mean_m": rep["path_divergence_m"]["mean"],
                          "overruns": rep["robot"]["overruns"]})
@@ -316,7 +319,9 @@ def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, A
                  for t in ("light", "obstacle"))
     return {"rows": rows, "passed": passed,
             "metric": f"fitness on the virtual Khepera over the serial protocol at 38400 baud "
-                      f"/ simulated fitness, {duration} s from one matching start; the median "
+                      f"/ simulated fitness, {duration} s from one matching start, both scored "
+                      "from the readings as a robot must be (F1 ends at the first saturated "
+                      "front reading; the contact rule of evolution is shown beside); the median "
                       "over seeds must be >= 0.9 for the light seekers and the obstacle "
                       "avoiders each"}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ens3_mj.config import load_spec
 from ens3_mj.evolve import main as evolve
 from ens3_mj.transfer.__main__ import cmd_check, dead_reckoning
 from ens3_mj.transfer.protocol import KheperaClient
@@ -101,3 +102,14 @@ def test_genome_of_other_task_is_refused(light_run):
                         f"genome={light_run}/best.json", "task=obstacle", "port=/dev/null"],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "do not match task obstacle" in r.stderr
+
+
+def test_readings_fitness_ends_f1_at_the_first_saturated_front_reading():
+    from ens3_mj.transfer.__main__ import SATURATED, readings_fitness
+
+    prox = np.zeros((6, 8))
+    prox[3, 2] = SATURATED  # front sensor saturates at step 3
+    prox[5, 7] = SATURATED  # a rear sensor does not count
+    terms = np.arange(1.0, 7.0)
+    assert readings_fitness(load_spec("obstacle"), terms, prox) == (1 + 2 + 3 + 4, 1)
+    assert readings_fitness(load_spec("light"), terms, prox) == (21.0, 1)  # light never ends

@@ -115,16 +115,25 @@ def drive(robot, genome: Genome, spec: TaskSpec, duration: float, max_speed: flo
     return result, controller
 
 
+def readings_fitness(spec: TaskSpec, terms: np.ndarray, proximity: np.ndarray
+                     ) -> tuple[float, int]:
+    """Fitness as a robot without a contact sensor can score it: the per-step `terms`, ended
+    (for obstacle F1) at the first step whose front readings (T, 8) saturate; and how many
+    steps saturate. The check scores the simulation with the same rule, so the ratio compares
+    like with like (a wall follower can saturate a sensor without touching)."""
+    saturated = np.flatnonzero((proximity[:, :6] >= SATURATED).any(axis=1))
+    if spec.experiment == "obstacle" and spec.terminate_on_collision and len(saturated):
+        terms = terms[: saturated[0] + 1]
+    return float(np.sum(terms)), int(len(saturated))
+
+
 def _summary(spec: TaskSpec, result: LoopResult, controller: GenomeController) -> dict[str, Any]:
     prox = np.array([r.proximity for r in result.records]).reshape(-1, 8)
     motors = np.array(controller.motors).reshape(-1, 2)
     light = np.array(controller.light).reshape(-1, 8)
-    terms = step_fitness(spec, motors, light)
-    saturated = np.flatnonzero((prox[:, :6] >= SATURATED).any(axis=1))
-    if spec.experiment == "obstacle" and spec.terminate_on_collision and len(saturated):
-        terms = terms[: saturated[0] + 1]  # F1 stops at the first contact, as in simulation
-    return {"steps": result.steps, "fitness": float(terms.sum()),
-            "saturated_front_steps": int(len(saturated)), "overruns": result.overruns,
+    fitness, saturated = readings_fitness(spec, step_fitness(spec, motors, light), prox)
+    return {"steps": result.steps, "fitness": fitness,
+            "saturated_front_steps": saturated, "overruns": result.overruns,
             "max_busy_s": round(result.max_busy_s, 4)}
 
 
@@ -205,11 +214,15 @@ def cmd_check(opts: dict[str, str]) -> dict[str, Any]:
     path = dead_reckoning(sim.start_pose, odo)
     n = min(len(path), len(sim.trace["pose"]))
     gap = np.linalg.norm(path[:n, :2] - sim.trace["pose"][:n, :2], axis=1)
+    # the simulation scored as the robot is: from its readings, ended at the first saturation
+    sim_fit, sim_sat = readings_fitness(sim_spec, np.asarray(sim.trace["reward"]),
+                                        np.asarray(sim.trace["proximity"])[:sim.steps])
     report: dict[str, Any] = {
         "task": spec.name, "seed": seed, "duration_s": duration, "steps": steps,
-        "sim": {"fitness": sim.fitness, "steps": sim.steps, "collided": sim.collided},
+        "sim": {"fitness": sim_fit, "fitness_contact_rule": sim.fitness, "steps": sim.steps,
+                "collided": sim.collided, "saturated_front_steps": sim_sat},
         "robot": summary,
-        "fitness_ratio": summary["fitness"] / sim.fitness if sim.fitness else math.nan,
+        "fitness_ratio": summary["fitness"] / sim_fit if sim_fit else math.nan,
         "path_divergence_m": {"mean": float(gap.mean()), "final": float(gap[-1])},
         "link": {"port": opts.get("port"), "baud": int(number(opts, "baud", 38400, int))},
     }
