@@ -27,6 +27,7 @@ from .ens3.genome import Genome
 from .ens3.network import bistable_interval
 from .episode import Episode
 from .evaluator import Rollout, RolloutResult, compile_model
+from .sensors import scale_light
 
 GROUP_PREFIX = {"proximity": "ir", "light": "ls"}
 
@@ -156,14 +157,9 @@ def light_profile(spec: TaskSpec, distances: np.ndarray) -> np.ndarray:
     model = compile_model(spec)
     data = mujoco.MjData(model)
     ep = Episode(spec, model, noise=False)
-    a = ep.qpos_adr
-    lamp = np.asarray(spec.arena["lamps"][0]["pos"], dtype=float)
+    x, y = spec.arena["lamps"][0]["pos"]
     out = []
     for r in np.asarray(distances, dtype=float):
-        mujoco.mj_resetData(model, data)
-        data.qpos[a:a + 3] = [lamp[0] - r, lamp[1], 0.0]  # facing +x, towards the lamp
-        data.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
-        mujoco.mj_forward(model, data)
-        reading = ep.sensors.light(data)
-        out.append(1.0 - (reading.min() - 50.0) / 450.0)
+        ep.place(data, x - r, y, 0.0)  # facing +x, towards the lamp
+        out.append(float(scale_light(ep.light).max()))  # = 1 - P_ls of the brightest sensor
     return np.array(out)

@@ -141,10 +141,7 @@ class Episode:
 
     def start(self, data: mujoco.MjData, pose: tuple[float, float, float]) -> None:
         """Put the robot at its start pose on freshly reset `data`, lamps at t = 0, forward."""
-        x, y, yaw = pose
-        a = self.qpos_adr
-        data.qpos[a:a + 3] = (x, y, 0.0)
-        data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        self._set_pose(data, *pose)
         if self.lamp_mocap >= 0:
             data.mocap_pos[self.lamp_mocap] = self.lamp_position(0)
         mujoco.mj_forward(self.model, data)
@@ -229,12 +226,15 @@ class Episode:
 
     def place(self, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
         """Put the robot at (x, y, yaw) at rest and read the sensors (calibration, tests)."""
-        a = self.qpos_adr
-        data.qpos[a:a + 3] = (x, y, 0.0)
-        data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        self._set_pose(data, x, y, yaw)
         data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, data)
         self._read(data)
+
+    def _set_pose(self, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
+        a = self.qpos_adr
+        data.qpos[a:a + 3] = (x, y, 0.0)
+        data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def pose(self, data: mujoco.MjData) -> tuple[float, float, float]:
         """(x, y, yaw) of the robot."""

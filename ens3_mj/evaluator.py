@@ -595,17 +595,14 @@ class Rollout:
 
     def run(self, genome: Genome, seed: int, trace: bool = False) -> RolloutResult:
         """One episode of `genome` from the first episode of `ens3_mj.load(task, seed)`."""
-        result = self.engine.run([genome], seed, trace=trace)[0]
-        if result.failed:
-            _warn_failed(result, seed)
-        return result
+        return _finished(self.engine.run([genome], seed, trace=trace), seed)[0]
 
     def run_starts(self, genome: Genome, seeds: Sequence[int], trace: bool = False
                    ) -> list[RolloutResult]:
         """`run(genome, seed)` for every seed, stepped together in one batch: the same numbers,
         1.6x (obstacle) to 3x (light) faster than one by one with traces (BENCHMARKS.md)."""
-        engine = Lockstep(self.spec, model=self.model, noise=self.engine.noise,
-                          slots=len(seeds))
+        engine = self.engine
+        engine.capacity = max(engine.capacity, len(seeds))  # slots are added as needed
         for k, seed in enumerate(seeds):
             engine.submit(k, genome, seed, trace)
         out = engine.drain(len(seeds))
@@ -624,11 +621,7 @@ class LocalEvaluator:
         self.engine = Lockstep(spec, noise=noise, slots=slots)
 
     def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
-        results = self.engine.run(genomes, seed)
-        for r in results:
-            if r.failed:
-                _warn_failed(r, seed)
-        return results
+        return _finished(self.engine.run(genomes, seed), seed)
 
     def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
         return [r.fitness for r in self.run(genomes, seed)]
@@ -965,8 +958,8 @@ def make_evaluator(spec: TaskSpec, workers: int = 0, kind: str = "pool",
                    slots: int | None = None):
     """`workers=0` means one per core; `workers=1` evaluates in this process.
 
-    `slots` is the number of episodes each process steps together (default: DEFAULT_SLOTS in
-    this process; for a pool, enough to keep two batches per worker per generation).
+    `slots` is the number of episodes each process steps together (default DEFAULT_SLOTS; a
+    pool worker holds at most its share of the generation).
     """
     from .errors import UserError
 

@@ -108,6 +108,15 @@ class RunDir:
     def checkpoint(self) -> Path:
         return self.path / "checkpoint.json"
 
+    def genome_file(self, generation: int) -> Path:
+        """Where the best genome of `generation` is kept."""
+        return self.genomes / f"gen_{generation:04d}.json"
+
+    def generations(self) -> list[int]:
+        """The generations whose best genome is on disk, in order."""
+        return sorted(int(p.stem[4:]) for p in self.genomes.glob("gen_*.json")
+                      if p.stem[4:].isdigit())
+
     def create(self, cfg: dict[str, Any]) -> None:
         self.genomes.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.path / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(cfg)))
@@ -144,7 +153,7 @@ class RunDir:
     def write_generation(self, history: list[dict], timing: list[dict], result: GenerationResult,
                          best: dict, state: dict) -> None:
         """Everything of one finished generation; the checkpoint goes last."""
-        result.best_genome.save(self.genomes / f"gen_{result.generation:04d}.json")
+        result.best_genome.save(self.genome_file(result.generation))
         Genome.from_dict(best["genome"]).save(self.path / "best.json")
         atomic_write_text(self.path / "history.csv", _csv(HISTORY_COLUMNS, history))
         atomic_write_text(self.path / "timing.csv",

@@ -13,9 +13,9 @@ import numpy as np
 from .config import TaskSpec
 
 
-def read_history(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """history.csv as columns of floats."""
-    with open(Path(run_dir) / "history.csv") as f:
+def read_history(run_dir: str | Path, name: str = "history.csv") -> dict[str, np.ndarray]:
+    """history.csv (or another CSV of the run, e.g. timing.csv) as columns of floats."""
+    with open(Path(run_dir) / name) as f:
         rows = list(csv.DictReader(f))
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
 

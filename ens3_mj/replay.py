@@ -109,6 +109,8 @@ def _best_generation(run_dir: Path) -> int | None:
 
 def locate_genome(args: ReplayArgs) -> tuple[Path, int | None]:
     """The genome file to replay and the generation it comes from (None if unknown)."""
+    from .evolve import RunDir
+
     run = args.run_dir
     if args.generation is None:
         f = run / "best.json"
@@ -116,10 +118,9 @@ def locate_genome(args: ReplayArgs) -> tuple[Path, int | None]:
             raise UserError(f"{run} has no best.json yet; let the run finish a generation or "
                             "pick one with generation=N")
         return f, _best_generation(run)
-    f = run / "genomes" / f"gen_{args.generation:04d}.json"
+    f = RunDir(run).genome_file(args.generation)
     if not f.is_file():
-        have = sorted(int(p.stem[4:]) for p in (run / "genomes").glob("gen_*.json")
-                      if p.stem[4:].isdigit())
+        have = RunDir(run).generations()
         held = f"it holds generations {have[0]}..{have[-1]}" if have else "it holds none yet"
         raise UserError(f"{run} has no genome for generation {args.generation} "
                         f"({f.name}); {held}")

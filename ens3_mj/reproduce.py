@@ -32,6 +32,7 @@ from .config import TaskSpec, load_spec
 from .ens3.genome import Genome
 from .errors import UserError, run_cli
 from .evaluator import Rollout
+from .evolve import RunDir
 from .figures import fig_network, fig_paths, fig_performance, read_history
 
 FULL = {"obstacle": {"generations": 200}, "light": {"generations": 50}}
@@ -66,7 +67,7 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     """The finished run directory of `task` and `seed` (evolving or resuming it if needed)."""
     from .evolve import main as evolve
 
-    out = s.runs / f"{task}-seed{seed}"
+    out = run_dir(s, task, seed)
     gens = s.scale[task]["generations"]
     hist = out / "history.csv"
     if hist.is_file() and len(hist.read_text().splitlines()) - 1 >= gens:
@@ -84,21 +85,23 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     return out, run_wall_seconds(out)
 
 
+def run_dir(s: Settings, task: str, seed: int) -> Path:
+    return s.runs / f"{task}-seed{seed}"
+
+
 def run_wall_seconds(run: Path) -> float:
     """Evolution wall time of a run directory (its timing.csv; resumed parts add up)."""
-    path = run / "timing.csv"
-    if not path.is_file():
+    if not (run / "timing.csv").is_file():
         return float("nan")
-    rows = path.read_text().splitlines()[1:]
-    return sum(float(r.split(",")[1]) for r in rows if r)
+    return float(read_history(run, "timing.csv")["wall_s"].sum())
 
 
 def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
     """Best genome of `generation` (counted from 0, as in history.csv), or of the last
     generation when the run is shorter."""
-    last = max(int(f.stem[4:]) for f in (run / "genomes").glob("gen_*.json"))
-    g = min(generation, last)
-    return g, Genome.load(run / "genomes" / f"gen_{g:04d}.json")
+    rd = RunDir(run)
+    g = min(generation, rd.generations()[-1])
+    return g, Genome.load(rd.genome_file(g))
 
 
 def run_steps(run: Path) -> int:
@@ -267,22 +270,14 @@ def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
 
 def claim_6(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, Any]:
     rows = []
-    for run in obstacle:
-        g, genome = gen_genome(run, 10 if s.quick else 150)
+    bests = [gen_genome(run, 10 if s.quick else 150) for run in obstacle]
+    bests += [_light_best(run, s) for run in light]
+    for run, (g, genome) in zip(obstacle + light, bests, strict=True):
         hyst = [x for x in self_excitatory(genome) if x.neuron in genome.hidden]
         rows.append({"run": run.name, "generation": g, "hidden": genome.n_hidden,
                      "synapses": genome.n_synapses,
                      "self_excitatory_hidden": len(hyst),
                      "with_hysteresis": sum(x.bistable is not None for x in hyst)})
-    for run in light:
-        g, genome = _light_best(run, s)
-        rows.append({"run": run.name, "generation": g, "hidden": genome.n_hidden,
-                     "synapses": genome.n_synapses,
-                     "self_excitatory_hidden": len([x for x in self_excitatory(genome)
-                                                    if x.neuron in genome.hidden]),
-                     "with_hysteresis": sum(x.bistable is not None
-                                            for x in self_excitatory(genome)
-                                            if x.neuron in genome.hidden)})
     with_h = {t: sum(r["with_hysteresis"] > 0 for r in rows if r["run"].startswith(t))
               for t in ("obstacle", "light")}
     return {"rows": rows, "passed": None,
@@ -304,7 +299,7 @@ def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, A
                 g, _ = _light_best(run, s)
             else:
                 g, _ = gen_genome(run, 10**9)
-            rep = cmd_check({"genome": str(run / "genomes" / f"gen_{g:04d}.json"), "task": task,
+            rep = cmd_check({"genome": str(RunDir(run).genome_file(g)), "task": task,
                              "port": "virtual", "seed": "7", "duration": duration,
                              "baud": "38400"})
             rows.append({"run": run.name, "sim_fitness": rep["sim"]["fitness"],
@@ -462,7 +457,7 @@ def main(argv: list[str]) -> int:
             timings[f"light seed {seed}"] = t
     results: dict[int, dict] = {}
     cached = s.docs / "results.json"
-    names = {t: [(s.runs / f"{t}-seed{k}").as_posix() for k in range(s.seeds)]
+    names = {t: [run_dir(s, t, k).as_posix() for k in range(s.seeds)]
              for t in ("obstacle", "light")}
     used = {c: names["obstacle"] if c <= 3 else names["light"] if c <= 5
             else names["obstacle"] + names["light"] for c in range(1, 8)}
