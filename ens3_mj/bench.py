@@ -9,6 +9,8 @@ repetitions, so a neighbour's load hits all of them alike):
                 cores (a control step = `substeps` physics steps; no sensing, no controller)
   composer      the `ens3_mj.load("obstacle")` Environment loop with the same networks
   evaluator     `make_evaluator` on 1 worker (in process) and on all workers (pool)
+  many starts   one genome from 8 starts with traces (the analysis and reproduce path):
+                `Rollout.run` one start after another against `Rollout.run_starts`
 
 and prints control steps per second, the ratios, the peak memory per worker, an estimate of a
 paper-scale obstacle run (200 generations x 50 x 5000 steps) and, without quick=true, the wall
@@ -43,7 +45,14 @@ from .ens3.network import Network
 from .ens3.variation import VariationParams, mutate
 from .episode import episode_seed
 from .errors import UserError, run_cli
-from .evaluator import LocalEvaluator, Lockstep, PoolEvaluator, default_workers, network_inputs
+from .evaluator import (
+    LocalEvaluator,
+    Lockstep,
+    PoolEvaluator,
+    Rollout,
+    default_workers,
+    network_inputs,
+)
 
 OUTPUTS = ["motor_left", "motor_right"]
 PAPER = {"generations": 200, "population": 50, "steps": 5000}
@@ -158,6 +167,22 @@ def evaluator_rate(ev, genomes: list[Genome], seed: int) -> tuple[float, list, f
     return sum(r.steps for r in results) / wall, results, wall
 
 
+def starts_rates(spec: TaskSpec, model: mujoco.MjModel, genome: Genome, seeds: list[int]
+                 ) -> tuple[float, float, bool]:
+    """Control steps/s of one genome from many starts with traces: one rollout after another,
+    then all in one batch (`run_starts`); and whether the two gave the same numbers."""
+    ro = Rollout(spec, model=model)
+    t0 = time.perf_counter()
+    one = [ro.run(genome, s, trace=True) for s in seeds]
+    t1 = time.perf_counter()
+    batch = ro.run_starts(genome, seeds, trace=True)
+    t2 = time.perf_counter()
+    steps = sum(r.steps for r in one)
+    same = all(a.fitness == b.fitness and np.array_equal(a.trace["pose"], b.trace["pose"])
+               for a, b in zip(one, batch, strict=True))
+    return steps / (t1 - t0), steps / (t2 - t1), same
+
+
 def _burn(n: int) -> float:
     t0 = time.perf_counter()
     x = 0
@@ -217,7 +242,8 @@ def main(argv: list[str]) -> int:
     if pool is not None:
         pool.run(pop[: 2 * workers], seed)
     rates: dict[str, list[float]] = {k: [] for k in ("limit1", "limitN", "composer", "eval1",
-                                                     "evalN")}
+                                                     "evalN", "starts1", "startsB")}
+    start_seeds = [seed + 100 + k for k in range(8)]
     identical = True
     ref = None
     for _ in range(reps):
@@ -235,6 +261,10 @@ def main(argv: list[str]) -> int:
         rates["limit1"].append(limit_rate(spec, model, physics, len(pop), 1, seed))
         rates["limitN"].append(limit_rate(spec, model, physics, len(pop), workers, seed))
         rates["composer"].append(composer_rate(overrides, pop, seed, o["composer_steps"]))
+        s1, sb, same = starts_rates(spec, model, pop[-1], start_seeds)
+        rates["starts1"].append(s1)
+        rates["startsB"].append(sb)
+        identical &= same
     med = {k: statistics.median(v) if v else float("nan") for k, v in rates.items()}
     if pool is None:
         med["evalN"] = med["eval1"]
@@ -253,12 +283,17 @@ def main(argv: list[str]) -> int:
             (f"limit, mujoco.rollout, {workers} thr", "limitN"),
             ("composer Environment loop", "composer"),
             ("evaluator, 1 worker", "eval1"),
-            (f"evaluator, {workers} workers", "evalN")]
+            (f"evaluator, {workers} workers", "evalN"),
+            ("8 starts, one by one (traced)", "starts1"),
+            ("8 starts, run_starts (traced)", "startsB")]
     for label, k in rows:
-        per = 1e6 / med[k] if k in ("limit1", "composer", "eval1") else 1e6 * workers / med[k]
+        per = 1e6 * workers / med[k] if k in ("limitN", "evalN") else 1e6 / med[k]
         print(f"{label:30s}{med[k]:16.0f}{per:10.1f}" + ("  (per core)" if k in ("limitN",
                                                                               "evalN") else ""))
-    print(f"results identical across repetitions and worker counts: {identical}")
+    print(f"results identical across repetitions, worker counts and start batching: "
+          f"{identical}")
+    print(f"many starts: run_starts {med['startsB'] / med['starts1']:.2f}x one rollout after "
+          "another")
     per_core = med["eval1"] / med["limit1"]
     print(f"evaluator/limit per core: 1 worker / 1 thread {per_core:.2f}, {workers} workers / "
           f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.75)")

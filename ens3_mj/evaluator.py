@@ -600,7 +600,7 @@ class Rollout:
     def run_starts(self, genome: Genome, seeds: Sequence[int], trace: bool = False
                    ) -> list[RolloutResult]:
         """`run(genome, seed)` for every seed, stepped together in one batch: the same numbers,
-        1.6x (obstacle) to 3x (light) faster than one by one with traces (BENCHMARKS.md)."""
+        about 1.6x faster than one by one with traces (`python -m ens3_mj.bench`)."""
         engine = self.engine
         engine.capacity = max(engine.capacity, len(seeds))  # slots are added as needed
         for k, seed in enumerate(seeds):

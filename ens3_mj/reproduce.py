@@ -29,7 +29,7 @@ from .analysis import (
     without_lamps,
 )
 from .config import TaskSpec, load_spec
-from .ens3.genome import Genome
+from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .evaluator import Rollout
 from .evolve import RunDir
@@ -393,8 +393,8 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
     notes = s.docs / "discussion.md"  # hand-written reading of the numbers, kept across reruns
     if notes.is_file():
         lines += ["", notes.read_text().rstrip()]
-    s.report.write_text("\n".join(lines) + "\n")
-    (s.docs / "results.json").write_text(json.dumps(results, indent=1, default=str))
+    atomic_write_text(s.report, "\n".join(lines) + "\n")
+    atomic_write_text(s.docs / "results.json", json.dumps(results, indent=1, default=str))
 
 
 def parse(argv: list[str]) -> Settings:
@@ -462,7 +462,12 @@ def main(argv: list[str]) -> int:
     used = {c: names["obstacle"] if c <= 3 else names["light"] if c <= 5
             else names["obstacle"] + names["light"] for c in range(1, 8)}
     if cached.is_file():  # claims measured by an earlier call on the same runs are kept
-        for k, v in json.loads(cached.read_text()).items():
+        try:
+            earlier = json.loads(cached.read_text())
+        except json.JSONDecodeError:
+            raise UserError(f"{cached} is not valid JSON; delete it and measure every claim "
+                            "again (claims=1,2,3,4,5,6,7)") from None
+        for k, v in earlier.items():
             if v.get("runs") == used[int(k)]:
                 results[int(k)] = v
             elif int(k) not in s.claims:

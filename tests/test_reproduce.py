@@ -46,9 +46,29 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     assert "## Claim 7:" in report.read_text()
 
 
+def _one_line_exit_2(args: list[str]) -> str:
+    p = subprocess.run([sys.executable, "-m", "ens3_mj.reproduce", *args],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, args
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    return p.stderr
+
+
 def test_bad_arguments_give_one_line_and_exit_2():
     for bad in ("seeds=three", "claims=9", "colour=red"):
-        p = subprocess.run([sys.executable, "-m", "ens3_mj.reproduce", bad],
-                           capture_output=True, text=True, timeout=60)
-        assert p.returncode == 2, bad
-        assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        _one_line_exit_2([bad])
+
+
+def test_corrupt_results_cache_gives_one_line_and_exit_2(tmp_path):
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "results.json").write_text('{"1": {"rows": [')  # cut short
+    # claim 6 needs runs: an empty runs folder would evolve, so point at finished quick runs
+    runs = tmp_path / "runs"
+    args = ["quick=true", "seeds=1", f"runs={runs}", f"docs={tmp_path / 'd0'}",
+            f"report={tmp_path / 'R0.md'}", "workers=1", "claims=6"]
+    assert main(args) == 0
+    err = _one_line_exit_2([*args[:3], f"docs={docs}", f"report={tmp_path / 'R.md'}",
+                            "workers=1", "claims=6"])
+    assert "results.json is not valid JSON" in err
+    assert not (tmp_path / "R.md").exists()  # nothing written
