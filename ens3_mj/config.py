@@ -61,7 +61,8 @@ class RobotSpec:
     max_speed: float = 10.0
     quantize_speed: bool = True
     noise: dict[str, float] = field(default_factory=lambda: {
-        "proximity": 0.10, "proximity_floor": 10.0, "light": 0.05})
+        "proximity": 0.10, "proximity_floor": 10.0, "light": 0.05, "motor": 0.10})
+    latency_steps: int = 1  # control periods between a reading and the network acting on it
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,7 @@ class TaskSpec:
     @classmethod
     def from_config(cls, cfg: DictConfig | dict) -> TaskSpec:
         c = to_dict(cfg)
+        validate_robot_world(c.get("robot") or {})
         try:
             robot = RobotSpec(**c.get("robot", {}))
             spec = cls(
@@ -136,6 +138,22 @@ class TaskSpec:
             missing = {"alpha", "beta", "gamma"} - set(self.fitness)
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+
+
+def validate_robot_world(robot: dict[str, Any]) -> None:
+    """Check the motion-noise and latency keys (issue 11) before anything is built."""
+    noise = robot.get("noise") or {}
+    if "motor" in noise:
+        v = noise["motor"]
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and v == v and 0 <= v < 1
+        if not ok:
+            raise UserError(f"robot.noise.motor={v!r} invalid; use a number in [0, 1) (0.1 = "
+                            "the paper's +-10 % per wheel, 0 = no motion noise)")
+    if "latency_steps" in robot:
+        v = robot["latency_steps"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise UserError(f"robot.latency_steps={v!r} invalid; use a whole number >= 0 "
+                            "(control periods; 0 = none, 1 = the serial link's)")
 
 
 def load_spec(task: str | TaskSpec, overrides: list[str] | None = None) -> TaskSpec:

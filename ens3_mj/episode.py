@@ -11,7 +11,14 @@ either (a test checks it step by step). The order within a control step is:
 
 Randomness: an episode seed gives, through numpy SeedSequence, independent streams for the
 start pose, the proximity noise and the light noise, drawn up front for the whole episode, so
-skipping light sensing (obstacle task) leaves every other number unchanged.
+skipping light sensing (obstacle task) leaves every other number unchanged. Motion noise has its
+own stream (`MOTOR_STREAM`), so turning it on or off changes no other draw.
+
+The robot's world (issue 11): motion noise scales the two commanded wheel speeds every control
+step (`motor_commands`, the paper's simulator's magnitudes); with `robot.latency_steps` = L the
+network acts on readings L control periods old (`observed_proximity` / `observed_light`; the
+fitness and the trace use the current readings); the robot starts at its computed rest height
+(`rest_height`), so it does not drop onto the floor.
 
 Readings go through the batch functions of `ens3_mj.sensors` (here with a batch of one), the
 very code the lockstep evaluator runs over many robots, so both give the same numbers.
@@ -20,6 +27,7 @@ very code the lockstep evaluator runs over many robots, so both give the same nu
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -37,6 +45,32 @@ from .sensors import (
 )
 
 ROBOT = "khepera/"
+#: spawn key of the motion-noise stream: a child of the episode seed that no other stream uses
+MOTOR_STREAM = 101
+#: how long (s) the robot is let settle on its wheels and supports to find its rest height
+SETTLE_SECONDS = 2.0
+
+
+def motor_commands(speed: np.ndarray, noise: np.ndarray | None, level: float) -> np.ndarray:
+    """Wheel commands (..., 2) actually carried out, from the commanded speeds (..., 2).
+
+    The paper's simulator (reference khepera.md 5.1) scales each wheel's travel by U(1 - a,
+    1 + a) and the rotation by U(1 - a/2, 1 + a/2) every step (a = 0.1 there); here the same
+    factors act on the wheel speeds before the physics: with per-wheel gains gL, gR and rotation
+    gain gw (from the uniform [-1, 1) draws `noise` (..., 3)), the mean speed is
+    (gL vL + gR vR) / 2 and the half-difference gw (gR vR - gL vL) / 2. Elementwise, so one
+    robot and a batch give the same numbers. `noise` None: the commands unchanged.
+    """
+    if noise is None:
+        return speed
+    gl = 1.0 + level * noise[..., 0]
+    gr = 1.0 + level * noise[..., 1]
+    gw = 1.0 + 0.5 * level * noise[..., 2]
+    vl = gl * speed[..., 0]
+    vr = gr * speed[..., 1]
+    mean = (vl + vr) * 0.5
+    half = gw * ((vr - vl) * 0.5)
+    return np.stack((mean - half, mean + half), axis=-1)
 
 
 def step_reward(light_task: bool, weights: tuple[float, float, float], motors: np.ndarray,
@@ -70,6 +104,8 @@ class EpisodeDraws:
     start_pose: tuple[float, float, float]
     prox_noise: np.ndarray | None
     light_noise: np.ndarray | None
+    #: motion noise, uniform [-1, 1) (steps, 3): left, right, rotation; None when off
+    motor_noise: np.ndarray | None = None
 
 
 class Episode:
@@ -92,6 +128,8 @@ class Episode:
         self.dt = spec.robot.control_period
         self.max_speed = float(spec.robot.max_speed)
         self.quantize = bool(spec.robot.quantize_speed)
+        self.motor_level = float(nl.get("motor", 0.1))
+        self.latency = int(spec.robot.latency_steps)
         # free joint of the robot: qpos[adr:adr+7] = x y z qw qx qy qz
         root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ROBOT)
         self.qpos_adr = int(model.jnt_qposadr[model.body_jntadr[root]])
@@ -112,6 +150,9 @@ class Episode:
             self.lamp_mocap = int(model.body_mocapid[lamp0])
         self.weights = tuple(spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
         self.light_task = spec.experiment == "light"
+        self.rest_z = rest_height(spec, model, self.qpos_adr)
+        self._motor_noise: np.ndarray | None = None
+        self._history: deque = deque(maxlen=self.latency + 1)
         # episode state
         self.t = 0
         self.proximity = np.zeros(8)
@@ -137,7 +178,14 @@ class Episode:
             prox = np.random.default_rng(prox_ss).uniform(-1.0, 1.0, (n, 2, 8))
             if self.sense_light:
                 light = np.random.default_rng(light_ss).uniform(-1.0, 1.0, (n, 8))
-        return EpisodeDraws((x, y, yaw), prox, light)
+        return EpisodeDraws((x, y, yaw), prox, light, self.motor_draws(seed))
+
+    def motor_draws(self, seed: int) -> np.ndarray | None:
+        """Motion-noise draws (steps, 3) of episode `seed`, or None when it is off."""
+        if not (self.noise and self.motor_level > 0.0):
+            return None
+        ss = np.random.SeedSequence(seed, spawn_key=(MOTOR_STREAM,))
+        return np.random.default_rng(ss).uniform(-1.0, 1.0, (self.spec.steps, 3))
 
     def start(self, data: mujoco.MjData, pose: tuple[float, float, float]) -> None:
         """Put the robot at its start pose on freshly reset `data`, lamps at t = 0, forward."""
@@ -155,6 +203,7 @@ class Episode:
         draws = self.draws(seed)
         self._prox_noise = draws.prox_noise
         self._light_noise = draws.light_noise
+        self._motor_noise = draws.motor_noise
         self.start_pose = draws.start_pose
         self.t = 0
         self.motors = np.zeros(2)
@@ -163,6 +212,8 @@ class Episode:
         self.fitness = 0.0
         self.start(data, draws.start_pose)
         self._read(data)
+        self._history.clear()
+        self._history.extend([(self.proximity, self.light)] * (self.latency + 1))
 
     # -- one control step -------------------------------------------------------------------
     def act(self, data: mujoco.MjData, action: np.ndarray) -> None:
@@ -170,14 +221,30 @@ class Episode:
         m = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         self.motors = m
         speed = m * self.max_speed
-        data.ctrl[:2] = np.rint(speed) if self.quantize else speed
+        data.ctrl[:2] = self.wheel_commands(np.rint(speed) if self.quantize else speed)
         self._move_lamps(data)
+
+    def wheel_commands(self, speed: np.ndarray) -> np.ndarray:
+        """The commanded wheel speeds (2,) with this control step's motion noise."""
+        noise = None if self._motor_noise is None else self._motor_noise[self.t]
+        return motor_commands(np.asarray(speed, dtype=float), noise, self.motor_level)
+
+    @property
+    def observed_proximity(self) -> np.ndarray:
+        """The proximity readings the network acts on: `latency` control periods old."""
+        return self._history[0][0] if self._history else self.proximity
+
+    @property
+    def observed_light(self) -> np.ndarray:
+        """The light readings the network acts on: `latency` control periods old."""
+        return self._history[0][1] if self._history else self.light
 
     def sense(self, data: mujoco.MjData) -> None:
         """After the physics of a control step: read sensors, detect collision, score."""
         mujoco.mj_kinematics(self.model, data)
         self.t += 1
         self._read(data)
+        self._history.append((self.proximity, self.light))
         self.collided = self.collided or self._collision(data)
         self.reward = float(step_reward(self.light_task, self.weights, self.motors, self.light))
         self.fitness += self.reward
@@ -233,7 +300,7 @@ class Episode:
 
     def _set_pose(self, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
         a = self.qpos_adr
-        data.qpos[a:a + 3] = (x, y, 0.0)
+        data.qpos[a:a + 3] = (x, y, self.rest_z)
         data.qpos[a + 3:a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def pose(self, data: mujoco.MjData) -> tuple[float, float, float]:
@@ -252,3 +319,21 @@ class Episode:
 
     def lamp_positions(self, data: mujoco.MjData) -> np.ndarray:
         return np.array([data.xpos[b] for b in self.sensors.lamps]).reshape(-1, 3)
+
+
+def rest_height(spec: TaskSpec, model: mujoco.MjModel, qpos_adr: int) -> float:
+    """Height of the robot's root standing at rest on its wheels and supports in `model`.
+
+    The robot is put level at z = 0 (wheels and supports just touching the floor) at a start
+    pose of the arena, clear of walls and obstacles, and let settle for SETTLE_SECONDS with the
+    wheels braked: the soft contacts sink it by a fraction of a millimetre. Starting there, a
+    robot does not drop at reset (dropping from z = 0 sank it 2.9 mm in the first physics step).
+    A pure function of the model, so the composer task and the evaluator agree on it.
+    """
+    data = mujoco.MjData(model)
+    x, y, yaw = sample_start_pose(spec.arena, np.random.default_rng(0))
+    data.qpos[qpos_adr:qpos_adr + 3] = (x, y, 0.0)
+    data.qpos[qpos_adr + 3:qpos_adr + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    mujoco.mj_forward(model, data)
+    mujoco.mj_step(model, data, int(round(SETTLE_SECONDS / model.opt.timestep)))
+    return float(data.qpos[qpos_adr + 2])

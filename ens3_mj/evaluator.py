@@ -43,7 +43,7 @@ from .arenas import clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network
-from .episode import Episode, episode_seed, step_reward
+from .episode import Episode, episode_seed, motor_commands, step_reward
 from .sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
@@ -212,6 +212,8 @@ class Lockstep:
         self.active: list[int] = []
         self.free: list[int] = []
         self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
+        self._motor: dict[int, np.ndarray | None] = {}  # seed -> motion-noise draws
+        self._latency = ep.latency  # network inputs are this many control steps old
         self._seeds: dict[int, int] = {}  # seed -> active slots running it
         self._width = 1  # widest network (non-input neurons) among the active slots
         self._clock = 0  # control steps taken by this engine
@@ -248,6 +250,10 @@ class Lockstep:
             "_on": np.zeros(rows, dtype=np.int64),  # 1 while a slot runs an episode
             "_fitness": np.zeros(rows),
             "_rays": np.zeros((rows, N_RAYS)),
+            # the last latency + 1 readings of each slot, at index t % (latency + 1)
+            "_hprox": np.zeros((rows, self._latency + 1, N_SENSORS)),
+            "_hlight": np.full((rows, self._latency + 1, N_SENSORS), LIGHT_DARK),
+            "_cmd": np.zeros((rows, 2)),  # wheel commands of the last step (motion noise in)
         }
         arrays["_S"][:, 0] = 1.0
         if old is not None:
@@ -283,6 +289,7 @@ class Lockstep:
                 in_use = {s.job.seed for s in self.slots if s.job is not None}
                 for k in [k for k in self._tables if k not in in_use]:
                     del self._tables[k]
+                    self._motor.pop(k, None)
             draws = self.episode.draws(episode_seed(seed))
             lv = self.episode.levels
             if draws.prox_noise is not None:
@@ -291,6 +298,7 @@ class Lockstep:
                 gain = offset = None
             lgain = light_noise(draws.light_noise, lv) if draws.light_noise is not None else None
             self._tables[seed] = (draws.start_pose, gain, offset, lgain)
+            self._motor[seed] = draws.motor_noise
         return self._tables[seed]
 
     # -- feeding -------------------------------------------------------------------------
@@ -360,6 +368,8 @@ class Lockstep:
                                                     s.lamps[None], lg)[0]
         else:
             self._light[i] = LIGHT_DARK
+        self._hprox[i] = self._prox[i]  # before the first step, every "old" reading is this one
+        self._hlight[i] = self._light[i]
         self._t[i] = 0
         self._on[i] = 1
         self._fitness[i] = 0.0
@@ -372,7 +382,8 @@ class Lockstep:
             self._tracing += 1
             s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
                      "light": [self._light[i].copy()], "motors": [], "reward": [],
-                     "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)]}
+                     "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)],
+                     "wheel_ctrl": []}
         self.active.append(i)
 
     # -- one control step of every active episode --------------------------------------------
@@ -387,11 +398,12 @@ class Lockstep:
         S = self._S
         # network inputs of the whole batch, then one W @ [1, o] per network (as Network.step)
         col = 1
+        prox, light = self._observed()
         for group in spec.inputs:
             if group == "proximity":
-                np.divide(self._prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
+                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
             else:
-                x = (LIGHT_DARK - self._light) / (LIGHT_DARK - LIGHT_BRIGHT)
+                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
                 np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
             col += N_SENSORS
         dot = np.dot
@@ -407,6 +419,8 @@ class Lockstep:
         speed = motors * ep.max_speed
         if ep.quantize:
             np.rint(speed, out=speed)
+        speed = self._motion_noise(act, speed)
+        self._cmd = speed
         speeds = speed.tolist()
         if self._lamp_table:
             tl = self._t.tolist()
@@ -488,6 +502,11 @@ class Lockstep:
             self._prox = self._prox_mixed(act)
         if self.sense_light:
             self._sense_light(act, lgain)
+        if self._latency:
+            rows = np.arange(len(self.slots))
+            k = t % (self._latency + 1)
+            self._hprox[rows, k] = self._prox
+            self._hlight[rows, k] = self._light
         reward = step_reward(ep.light_task, ep.weights, motors, self._light)
         self._fitness += reward
         if self._tracing:
@@ -530,6 +549,26 @@ class Lockstep:
         """Widest network among the active slots: tanh runs over that many columns only."""
         self._width = max((self.slots[i].nn for i in self.active), default=1)
 
+    def _observed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, 8) proximity and light readings the networks act on: `latency` steps old."""
+        if not self._latency:
+            return self._prox, self._light
+        rows = np.arange(len(self.slots))
+        k = (self._t - self._latency) % (self._latency + 1)
+        return self._hprox[rows, k], self._hlight[rows, k]
+
+    def _motion_noise(self, act: list[int], speed: np.ndarray) -> np.ndarray:
+        """The commanded speeds (rows, 2) with each slot's motion noise of its step t."""
+        tables = [self._motor.get(self.slots[i].job.seed) for i in act]
+        if all(tb is None for tb in tables):
+            return speed
+        noise = np.zeros((speed.shape[0], 3))
+        tl = self._t.tolist()
+        for i, tb in zip(act, tables, strict=True):
+            if tb is not None:
+                noise[i] = tb[tl[i]]
+        return motor_commands(speed, noise, self.episode.motor_level)
+
     def _prox_mixed(self, act: list[int]) -> np.ndarray:
         out = proximity_readings(self._rays)
         tl = self._t.tolist()
@@ -566,6 +605,7 @@ class Lockstep:
         rec["reward"].append(reward)
         rec["lamps"].append(ep.lamp_positions(d))
         rec["odometry"].append(ep.odometry(d))
+        rec["wheel_ctrl"].append(self._cmd[i].copy())
 
     def _result(self, s: _Slot, i: int) -> RolloutResult:
         steps = int(self._t[i])
@@ -690,7 +730,7 @@ def spec_to_config(spec: TaskSpec) -> dict:
             "steps": spec.steps, "terminate_on_collision": spec.terminate_on_collision,
             "robot": {"control_period": r.control_period, "physics_timestep": r.physics_timestep,
                       "max_speed": r.max_speed, "quantize_speed": r.quantize_speed,
-                      "noise": dict(r.noise)},
+                      "noise": dict(r.noise), "latency_steps": r.latency_steps},
             "arena": spec.arena, "fitness": dict(spec.fitness)}
 
 

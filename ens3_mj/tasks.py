@@ -32,8 +32,10 @@ class KheperaTask(composer.Task):
                            physics_timestep=spec.robot.physics_timestep)
         self.episode: Episode | None = None
         self._task_observables = {
-            "proximity": observable.Generic(lambda physics: self.episode.proximity.copy()),
-            "light": observable.Generic(lambda physics: self.episode.light.copy()),
+            # what the network acts on: readings robot.latency_steps control periods old
+            "proximity": observable.Generic(
+                lambda physics: self.episode.observed_proximity.copy()),
+            "light": observable.Generic(lambda physics: self.episode.observed_light.copy()),
         }
         for obs in self._task_observables.values():
             obs.enabled = True

@@ -43,7 +43,7 @@
              robot turns on the spot (a flat cylinder makes two contacts across its width) -->
         <geom type="ellipsoid" size="0.0075 0.0015 0.0075" mass="0.005" rgba="0.1 0.1 0.1 1"/>
         <!-- armature in kg m^2 (reflected rotor inertia), damping in N m s/rad -->
-        <joint type="hinge" axis="0 1 0" armature="2e-6" damping="0"/>
+        <joint type="hinge" axis="0 1 0" armature="2e-5" damping="0"/>
       </default>
       <default class="support">
         <!-- frictionless support point: condim 1, priority 1 wins over the floor's friction -->
@@ -67,6 +67,12 @@
   <worldbody>
     <body name="khepera" childclass="khepera">
       <freejoint name="root"/>
+      <!-- mass properties of the body (chassis, batteries, motors, board): 80 g minus the
+           wheels, centre of mass 5 mm above the floor as in Webots' Khepera1.proto
+           (centerOfMass 0 0 0.005; reference khepera.md section 1.1), because motors and
+           batteries sit low; the inertia is that of the 55 x 27 mm cylinder. An explicit
+           inertial overrides the geoms' masses of this body. -->
+      <inertial pos="0 0 0.005" mass="0.0702" diaginertia="1.75e-5 1.75e-5 2.65e-5"/>
       <geom name="chassis" class="chassis"/>
       <geom name="top_plate" type="cylinder" size="0.0265 0.0005" pos="0 0 0.0305"
             mass="0.0005" contype="0" conaffinity="0" rgba="0.8 0.8 0.8 1"/>

@@ -22,6 +22,10 @@ robot:
     proximity: 0.10     # multiplicative, uniform +-10 %
     proximity_floor: 10 # additive noise floor, uniform 0..10
     light: 0.05         # multiplicative, uniform +-5 %
+    motor: 0.10         # motion noise: each wheel's speed x U(0.9, 1.1), the rotation x
+                        # U(0.95, 1.05), every control step (the paper's simulator); 0 = off
+  latency_steps: 1      # the network acts on readings this many control periods old, as over
+                        # the serial line (measured on the virtual Khepera, docs/transfer.md)
 selection:
   pressure: 4.0         # rank-based: weight exp(-pressure * rank / (n - 1))
 costs:
@@ -36,7 +40,7 @@ variation:               # ENS3 variation operator V (docs/algorithm.md justifie
   sigma_weight: 0.5      # Gaussian weight step
   p_change_bias: 0.3     # per non-input neuron (only when evolve_bias)
   sigma_bias: 0.5        # Gaussian bias step
-  evolve_bias: true
+  evolve_bias: false     # the paper: biases fixed at zero (true: evolve them)
   weight_bound: 10.0     # weights clipped to [-10, 10]
   bias_bound: 10.0
   new_weight: 3.0        # a new synapse starts at U(-3, 3)

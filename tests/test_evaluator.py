@@ -73,8 +73,9 @@ def composer_episode(task: str, overrides: list[str], genome: Genome, seed: int)
     ep, data = env.task.episode, env.physics.data.ptr
     net = Network(genome)
     net.reset()
-    rec = {"pose": [ep.pose(data)], "proximity": [ts.observation["proximity"]],
-           "light": [ts.observation["light"]], "reward": []}
+    # the readings of each step (the network acts on the observation: latency_steps old)
+    rec = {"pose": [ep.pose(data)], "proximity": [ep.proximity.copy()],
+           "light": [ep.light.copy()], "reward": [], "wheel_ctrl": []}
     total = 0.0
     while not ts.last():
         action = net.step(network_inputs(spec, ts.observation["proximity"],
@@ -82,9 +83,10 @@ def composer_episode(task: str, overrides: list[str], genome: Genome, seed: int)
         ts = env.step(action)
         total += ts.reward
         rec["pose"].append(ep.pose(data))
-        rec["proximity"].append(ts.observation["proximity"])
-        rec["light"].append(ts.observation["light"])
+        rec["proximity"].append(ep.proximity.copy())
+        rec["light"].append(ep.light.copy())
         rec["reward"].append(ts.reward)
+        rec["wheel_ctrl"].append(data.ctrl[:2].copy())
     out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     out["fitness"] = total
     out["collided"] = ep.collided
@@ -93,11 +95,16 @@ def composer_episode(task: str, overrides: list[str], genome: Genome, seed: int)
 
 # -- exactness against the composer task ------------------------------------------------------
 
+# the defaults have motion noise and a latency of 1 on; the last two cases turn them off and
+# use a longer latency
 CASES = [("obstacle", ["steps=400"], 0), ("light", ["steps=250"], 3),
-         ("light_moving", ["steps=250"], 5)]
+         ("light_moving", ["steps=250"], 5),
+         ("obstacle", ["steps=300", "robot.noise.motor=0", "robot.latency_steps=0"], 1),
+         ("light", ["steps=200", "robot.latency_steps=3", "robot.noise.motor=0.2"], 4)]
 
 
-@pytest.mark.parametrize(("task", "overrides", "seed"), CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(("task", "overrides", "seed"), CASES,
+                         ids=["obstacle", "light", "light_moving", "obstacle_plain", "light_lag3"])
 @pytest.mark.parametrize("kind", ["hand", "evolved"])
 def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
     spec = load_spec(task, overrides)
@@ -112,6 +119,7 @@ def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
         if spec.uses_light:  # (the obstacle evaluator does not sense light: no lamps)
             assert np.array_equal(tr["light"][t], ref["light"][t]), f"light, step {t}"
     assert np.array_equal(tr["reward"], ref["reward"])
+    assert np.array_equal(tr["wheel_ctrl"], ref["wheel_ctrl"])  # motion noise included
     assert res.fitness == ref["fitness"]
     assert res.collided == ref["collided"]
     # the same genome inside a full batch of others scores the same, too

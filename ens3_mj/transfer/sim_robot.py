@@ -59,7 +59,9 @@ class SimRobot:
                     return
                 left, right = self._speeds
                 ep.act(d, np.array([left, right], dtype=float) / ep.max_speed)
-                d.ctrl[:2] = (left, right)  # exact integer speeds, even above max_speed
+                # exact integer speeds, even above max_speed, with the same motion noise as in
+                # evolution (the serial link itself adds the latency: the readings stay fresh)
+                d.ctrl[:2] = ep.wheel_commands(np.array([left, right], dtype=float))
                 mujoco.mj_step(self.model, d, ep.substeps)
                 was = ep.collided
                 ep.collided = False
