@@ -152,8 +152,9 @@ def self_excitatory(genome: Genome) -> list[SelfExcitation]:
 
 def light_profile(spec: TaskSpec, distances: np.ndarray) -> np.ndarray:
     """F2's light term 1 - P_ls (noise-free) of a robot facing the first lamp with its centre
-    `distances` (m) away: the lamp stands above the sensors, so close to it the light falls
-    outside their +-60 degree acceptance and the brightest place is a ring around it."""
+    `distances` (m) away. With the light model of issue 11 it rises monotonically up to the
+    bulb (about 40 mm, where the robot's rim meets a 40 mm high bulb); closer, the lamp would
+    be over the robot's body, behind every sensor."""
     model = compile_model(spec)
     data = mujoco.MjData(model)
     ep = Episode(spec, model, noise=False)

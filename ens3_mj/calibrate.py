@@ -2,6 +2,7 @@
 
     python -m ens3_mj.calibrate sensor=proximity            # distance_mm,reading
     python -m ens3_mj.calibrate sensor=light plot=docs/calibration_light.png
+    python -m ens3_mj.calibrate sensor=light geometry=overhead   # lamp straight above the robot
 
 so anyone can put the model next to the Khepera manual's tables (reference khepera.md 3).
 """
@@ -62,6 +63,25 @@ def light_curve(distances_mm: list[float]) -> np.ndarray:
     return np.array(out)
 
 
+LIGHT_OVERHEAD_MM = [75, 100, 150, 200, 300, 400, 550, 750, 900]
+
+
+def light_overhead_curve(distances_mm: list[float], sensor: int = SENSOR) -> np.ndarray:
+    """Reading of light sensor `sensor` with the lamp straight above the robot's centre, each
+    distance (mm) above the sensors' plane: the geometry the manual's 50 W table was taken in.
+    `sensor=None` gives all 8 readings per distance."""
+    arena = {"size": 3.0, "obstacles": [], "lamps": [{"pos": [0.0, 0.0], "height": 0.5}]}
+    ep, data = _episode(arena)
+    lamp = int(ep.sensors.lamps[0])
+    z_sensors = float(ep.model.site_pos[ep.sensors.ls_sites[0]][2]) + ep.rest_z
+    out = []
+    for d in distances_mm:
+        ep.model.body_pos[lamp] = (0.0, 0.0, z_sensors + d / 1000.0)
+        ep.place(data, 0.0, 0.0, 0.0)
+        out.append(ep.light.copy() if sensor is None else ep.light[sensor])
+    return np.array(out)
+
+
 def plot(path: str) -> None:
     """Both curves next to the manual's tables."""
     import matplotlib
@@ -90,7 +110,8 @@ def plot(path: str) -> None:
 
 def main(argv: list[str]) -> int:
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
-    unknown = [a for a in argv if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot")]
+    unknown = [a for a in argv
+               if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot", "geometry")]
     if unknown or "--help" in argv:
         if "--help" in argv:
             print(__doc__)
@@ -102,7 +123,13 @@ def main(argv: list[str]) -> int:
         if "sensor" not in opts:
             return 0
     sensor = opts.get("sensor", "proximity")
-    if sensor == "proximity":
+    geometry = opts.get("geometry", "plane")
+    if geometry not in ("plane", "overhead") or (geometry == "overhead" and sensor != "light"):
+        raise UserError(f"geometry={geometry!r} invalid; use geometry=overhead with sensor=light "
+                        "(lamp above the robot) or leave it out (in the plane)")
+    if geometry == "overhead":
+        dist, reading = LIGHT_OVERHEAD_MM, light_overhead_curve(LIGHT_OVERHEAD_MM)
+    elif sensor == "proximity":
         dist, reading = PROX_MM, proximity_curve(PROX_MM)
     elif sensor == "light":
         dist, reading = LIGHT_MM, light_curve(LIGHT_MM)

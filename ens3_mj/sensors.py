@@ -14,10 +14,18 @@ Proximity (reference khepera.md section 3, the RoadNarrows white-paper table):
   * the reading is the strongest ray, so a flat wall facing the sensor reads exactly R(d);
   * noise: multiplicative uniform +-10 % plus a uniform 0..10 noise floor, then rounded and
     clipped to 0..1023.
-Ambient light (manual's 50 W lamp table, same section):
-  * each lamp darkens the 500 "dark" reading by D(d) * a(theta): D is the table's 500 - reading,
+Ambient light (manual's 50 W lamp table, same section; docs/light.md has the derivation):
+  * each lamp darkens the 500 "dark" reading by D(d) * a: D is the table's 500 - reading,
     interpolated linearly for 75..900 mm (425 at 75 mm ... 50 at 900 mm) and 45000 / d(mm)
-    beyond; a(theta) = cos(1.5 theta) for an angle theta off the optical axis below 60 degrees;
+    beyond; the angular response a = min(1, cos(e) * c(phi) + sin(e)) adds two paths by the
+    light's elevation e above the sensor's horizontal plane: the part arriving sideways,
+    cos(e), meets KSim's azimuth cone c(phi) = cos(1.5 phi) for phi < 60 degrees off the
+    optical axis (0 beyond); the part arriving from above, sin(e) (Lambert's cosine law on a
+    horizontal surface: the lit floor and top the receiver sees), reaches every sensor; the
+    sum is capped at the on-axis response. In-plane on axis (e = 0, phi = 0) and straight
+    overhead (e = 90 degrees) a = 1: the table holds in both geometries (it was measured with
+    the lamp above the robot), and a lamp in the arena reads brighter the closer it is (no
+    dark ring around the bulb);
   * a lamp is occluded when the line of sight from the robot's centre to it hits an arena
     geom (walls, obstacles; geom group 0) first;
   * the reading is max(50, 500 - sum over lamps), times uniform +-5 % noise, rounded.
@@ -73,6 +81,20 @@ def light_darkening(distance_m: np.ndarray | float) -> np.ndarray:
     d_mm = np.maximum(np.asarray(distance_m, dtype=float) * 1000.0, 1e-9)
     near = LIGHT_DARK - np.interp(d_mm, LIGHT_TABLE_MM, LIGHT_TABLE_READING)
     return np.where(d_mm <= LIGHT_TABLE_MM[-1], near, LIGHT_FAR_CONST / d_mm)
+
+
+def light_angle_gain(v: np.ndarray, dist: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Angular response a = min(1, cos(e) c(phi) + sin(e)) of sensors with horizontal optical axes
+    `axis` (..., 3) to lamps at offsets `v` (..., 3), `dist` = |v| (see the module docstring).
+
+    Elementwise, so the reference and the batch code give the same numbers.
+    """
+    vz = v[..., 2]
+    hx, hy = v[..., 0], v[..., 1]
+    hlen = np.sqrt(hx * hx + hy * hy)
+    cos_phi = (hx * axis[..., 0] + hy * axis[..., 1]) / np.maximum(hlen, 1e-12)
+    side = (hlen / dist) * _angular_sensitivity(cos_phi)
+    return np.minimum(side + np.maximum(vz, 0.0) / dist, 1.0)
 
 
 def angular_sensitivity(cos_angle: np.ndarray) -> np.ndarray:
@@ -215,8 +237,7 @@ class SensorSuite:
                     continue
                 v = target - pos
                 dist = np.sqrt((v * v).sum(axis=1))
-                cos_angle = (v * axis).sum(axis=1) / dist
-                darkening += angular_sensitivity(cos_angle) * light_darkening(dist)
+                darkening += light_angle_gain(v, dist, axis) * light_darkening(dist)
         clean = np.maximum(LIGHT_BRIGHT, LIGHT_DARK - darkening)
         if noise is None:
             return np.rint(clean)
@@ -302,8 +323,7 @@ def light_readings(pos: np.ndarray, axis: np.ndarray, lamps: np.ndarray, visible
     for k in range(lamps.shape[1]):
         v = lamps[:, k, None, :] - pos
         dist = np.sqrt(dot3(v, v))
-        cos_angle = dot3(v, axis) / dist
-        term = _angular_sensitivity(cos_angle) * light_darkening(dist)
+        term = light_angle_gain(v, dist, axis) * light_darkening(dist)
         darkening += np.where(visible[:, k, None], term, 0.0)  # + 0.0 is exact: terms >= 0
     clean = np.maximum(LIGHT_BRIGHT, LIGHT_DARK - darkening)
     if gain is None:

@@ -105,10 +105,10 @@ def test_self_excitatory_neurons_and_hysteresis():
     assert found[19].bistable is None
 
 
-def test_light_profile_is_brightest_on_a_ring_around_the_raised_lamp():
+def test_light_profile_is_brightest_at_the_bulb():
     spec = load_spec("light")
-    r = np.arange(0.03, 0.30, 0.01)
+    r = np.arange(0.04, 0.30, 0.01)  # from the robot's rim touching the 40 mm high bulb outwards
     prof = light_profile(spec, r)
-    best = r[int(np.argmax(prof))]
-    assert 0.08 <= best <= 0.14  # the bulb is 40 mm up: too close, it leaves the +-60 deg cone
-    assert prof[0] < 0.1 < prof.max() and prof[-1] < prof.max()
+    assert r[int(np.argmax(prof))] == 0.04  # no ring: the closer, the brighter (issue 11)
+    assert np.all(np.diff(prof) < 0), prof
+    assert prof[0] > 0.95 and prof[-1] < 0.6
