@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from test_evaluator import hand_genome
 
 from ens3_mj import calibrate
 from ens3_mj.config import load_spec
@@ -18,7 +19,6 @@ from ens3_mj.episode import Episode, episode_seed, motor_commands
 from ens3_mj.errors import UserError
 from ens3_mj.evaluator import Rollout, compile_model
 from ens3_mj.sensors import LIGHT_TABLE_MM, LIGHT_TABLE_READING
-from test_evaluator import hand_genome
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOOR_CONTACT = {"support_front", "support_rear", "wheel_left", "wheel_right"}
