@@ -6,6 +6,11 @@
 
   Geometry (reference khepera.md section 1): body 55 mm diameter x 30 mm high, two wheels of
   15 mm diameter on a 52 mm axle, frictionless front and rear support points, 80 g in total.
+  The wheels and both supports touch the floor at z = 0 (the chassis clears it by 3 mm; the
+  Webots Khepera1 collision cylinder clears it by 2 mm); the reference gives no support
+  positions, so they stay at +-20 mm on the centre line. Centre of mass 5 mm above the floor,
+  as Webots' Khepera1.proto sets it (motors and batteries sit low). The robot starts at its
+  computed rest height (ens3_mj.episode.rest_height), not at z = 0.
   Sensors (section 2.1, Webots Khepera1 poses): 8 IR proximity sites ir0..ir7 at z = 14.5 mm and
   8 ambient-light sites ls0..ls7 at z = 14.4 mm, numbered 0 = left, 1 = front-left, 2/3 = front,
   4 = front-right, 5 = right, 6/7 = rear. Each site's +x axis is the sensor's optical axis.
@@ -42,7 +47,12 @@
              which touches the floor at a single point, so a wheel does not scrub when the
              robot turns on the spot (a flat cylinder makes two contacts across its width) -->
         <geom type="ellipsoid" size="0.0075 0.0015 0.0075" mass="0.005" rgba="0.1 0.1 0.1 1"/>
-        <!-- armature in kg m^2 (reflected rotor inertia), damping in N m s/rad -->
+        <!-- armature in kg m^2: the rotor inertia of the geared motor seen at the wheel; with
+             2e-5 a full-speed start takes the wheel to 90 % of its speed in about 4 control
+             steps (160 ms) instead of overshooting within one 20 ms physics step (2e-6 did,
+             and the reaction pitched the robot 5 degrees onto its chassis rim). The real
+             motor's inertia is not in the reference: this value is chosen for that reason.
+             damping in N m s/rad -->
         <joint type="hinge" axis="0 1 0" armature="2e-5" damping="0"/>
       </default>
       <default class="support">

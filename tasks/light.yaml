@@ -17,9 +17,17 @@ arena:
   wall_height: 0.05
   wall_thickness: 0.02
   obstacles: []
+  # Lamp height 40 mm (bulb centre; the bulb is visual only): the paper's simulator has its
+  # lamps in the plane of the sensors (2-D), and 40 mm keeps the light within a few degrees of
+  # that plane over most of the arena (25.6 mm above the 14.4 mm sensors: 15 degrees at 10 cm)
+  # while the bulb's bottom (28 mm) sits at the robot's top (30 mm), so the robot's rim meets
+  # the bulb 40 mm from its centre, the closest a real bulb allows. The light model
+  # (ens3_mj/sensors.py, docs/light.md) reads brighter the closer the lamp, all the way there.
   lamps:
-    - {pos: [0.0, 0.0], height: 0.04}   # bulb centre 40 mm above the floor, visual only
+    - {pos: [0.0, 0.0], height: 0.04}
   min_lamp_distance: 0.25               # start poses at least this far (m) from every lamp
+variation:
+  evolve_bias: false    # the paper: biases "set constant to zero ... throughout the whole evolution"
 # Why alpha = beta = 0.1: with unsigned motor outputs, turning on the spot (M0 = -M1) scores as
 # much M and as little dM as driving straight, so the paper's F2 pays a spinning robot too.
 # With alpha = beta = 0.25 both of our first light runs (seeds 0 and 1, 50 generations) evolved

@@ -5,6 +5,6 @@ defaults:
 task: light_two
 arena:
   lamps:
-    - {pos: [-0.25, 0.0], height: 0.04}
+    - {pos: [-0.25, 0.0], height: 0.04}  # 40 mm: see tasks/light.yaml
     - {pos: [0.25, 0.0], height: 0.04}
   min_lamp_distance: 0.2

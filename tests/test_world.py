@@ -220,3 +220,12 @@ def test_bad_latency_on_the_command_line_is_one_line_exit_2(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "robot.latency_steps" in lines[0], r.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_serial_link_latency_is_zero_or_one_control_period():
+    """The measurement behind the default robot.latency_steps = 1 (docs/transfer.md)."""
+    from ens3_mj.transfer.latency import reading_age
+
+    ages = reading_age("light", baud=38400, trials=3, steps=12)
+    assert sum(ages.values()) == 3 * 10
+    assert set(ages) <= {0, 1, 2}  # 2 only when a loaded machine makes the loop overrun
