@@ -82,6 +82,12 @@ def light_overhead_curve(distances_mm: list[float], sensor: int = SENSOR) -> np.
     return np.array(out)
 
 
+def plot_light_overhead(ax) -> None:
+    """The overhead curve (the table's own geometry) on the light panel `ax`."""
+    mm = np.arange(75, 1001, 25.0)
+    ax.plot(mm, light_overhead_curve(list(mm)), "--", label="ens3-mj (lamp straight above)")
+
+
 def plot(path: str) -> None:
     """Both curves next to the manual's tables."""
     import matplotlib
@@ -101,6 +107,7 @@ def plot(path: str) -> None:
     lm = np.arange(50, 1201, 10.0)
     b.plot(lm, light_curve(list(lm)), label="ens3-mj (sensor 2, facing lamp)")
     b.plot(LIGHT_TABLE_MM[1:], LIGHT_TABLE_READING[1:], "o", label="Khepera manual (50 W lamp)")
+    plot_light_overhead(b)
     b.set(xlabel="distance to lamp (mm)", ylabel="ambient light reading",
           title="Ambient light (500 = dark)")
     b.legend()
