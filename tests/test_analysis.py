@@ -2,21 +2,42 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 import numpy as np
 
 from ens3_mj.analysis import (
+    REFERENCE_NAMES,
+    REFERENCES,
     ablate,
+    backwards_share,
+    bistable_elements,
+    circling_optimum,
     coverage,
+    coverage_at,
+    drive_through,
+    element_history,
+    exploration,
     free_cells,
     front_lamp,
+    ideal_sweep,
     lamp_approach,
     light_profile,
+    loop_interval,
+    mean_clearance,
+    nearest_reference,
+    network_states,
+    reference,
     self_excitatory,
+    sweep_step,
+    transfer_starts,
     turning_radius,
     without_lamps,
 )
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
+from ens3_mj.ens3.network import bistable_interval
 from ens3_mj.evaluator import Rollout
 
 LABELS = [f"ir{i}" for i in range(8)] + [f"ls{i}" for i in range(8)]
@@ -112,3 +133,151 @@ def test_light_profile_is_brightest_on_a_ring_around_the_raised_lamp():
     best = r[int(np.argmax(prof))]
     assert 0.08 <= best <= 0.14  # the bulb is 40 mm up: too close, it leaves the +-60 deg cone
     assert prof[0] < 0.1 < prof.max() and prof[-1] < prof.max()
+
+
+# -- the measures of issue 12 ------------------------------------------------------------------
+
+def _obstacle_genome(synapses: dict, hidden: list | None = None) -> Genome:
+    g = Genome.initial(LABELS[:8], OUT)
+    g.hidden = list(hidden or [])
+    for h in g.hidden:
+        g.bias[h] = 0.0
+    g.next_id = 10 + len(g.hidden)
+    g.synapses = dict(synapses)
+    g.validate()
+    return g
+
+
+def test_bistable_elements_of_every_length_and_sign():
+    # ids: inputs 0..15, outputs 16, 17, hidden 18..22
+    syn = {(18, 18): 2.5, (19, 19): 0.5,  # a switch; a self-loop too weak for two states
+           (18, 20): 2.0, (20, 18): 0.8,  # two-neuron loop, gain 1.6
+           (16, 21): -2.0, (21, 16): -1.0,  # through an output, two inhibitions: gain 2
+           (17, 22): 2.0, (22, 17): -1.0,  # gain -2: an oscillator, not a switch
+           (19, 20): 1.5, (20, 22): 1.5, (22, 19): 1.5,  # three-neuron loop, gain 3.375
+           (0, 18): 1.0, (1, 16): 1.0}
+    g = _genome(syn, hidden=[18, 19, 20, 21, 22])
+    found = {e.neurons: e for e in bistable_elements(g)}
+    assert set(found) == {(18,), (18, 20), (16, 21), (19, 20, 22)}
+    assert found[(18, 20)].gain == 1.6 and found[(18,)].kind == "self-loop"
+    assert found[(16, 21)].kind == "2-neuron loop"
+    assert {e.neurons for e in bistable_elements(g, max_length=2)} == {(18,), (18, 20), (16, 21)}
+    assert bistable_elements(_genome({(0, 16): 3.0})) == []
+
+
+def test_loop_interval_of_a_self_loop_is_the_analytic_one_and_a_loop_has_one_too():
+    g = _genome({(18, 18): 2.0}, bias={18: 0.3}, hidden=[18])
+    (el,) = bistable_elements(g)
+    lo, hi = loop_interval(g, el)
+    a_lo, a_hi = bistable_interval(2.0, 0.3)
+    step = 2 * (2.0 + 0.3 + 1.0) / 800  # the sweep's grid spacing
+    assert abs(lo - a_lo) <= 2 * step and abs(hi - a_hi) <= 2 * step
+    loop = _genome({(18, 19): 2.0, (19, 18): 2.0}, hidden=[18, 19])
+    (el2,) = bistable_elements(loop)
+    lo2, hi2 = loop_interval(loop, el2)
+    assert lo2 < 0 < hi2
+    weak = _genome({(18, 19): 0.9, (19, 18): 0.9}, hidden=[18, 19])
+    assert bistable_elements(weak) == []
+
+
+def _trace(front: list[float], back: list[float]) -> dict[str, np.ndarray]:
+    n = len(front)
+    prox = np.zeros((n + 1, 8))
+    prox[:n, 2] = front
+    prox[:n, 6] = back
+    return {"proximity": prox, "light": np.full((n + 1, 8), 500.0), "motors": np.zeros((n, 2))}
+
+
+def test_drive_through_needs_both_thresholds_crossed():
+    # h10 = tanh(2 h10 + 4 ir2 - 4 ir6): the front sensor switches it on, the rear one off
+    g = _obstacle_genome({(10, 10): 2.0, (2, 10): 4.0, (6, 10): -4.0, (10, 8): 1.0}, [10])
+    spec = load_spec("obstacle")
+    on = [0.0] * 5 + [800.0] * 10 + [0.0] * 20
+    off = [0.0] * 20 + [800.0] * 10 + [0.0] * 5
+    (d,) = drive_through(g, spec, _trace(on, off))
+    assert d.driven and d.switches == 1  # on, then off (the zero start is neither state)
+    assert d.input_min < d.interval[0] < d.interval[1] < d.input_max
+    (d1,) = drive_through(g, spec, _trace(on, [0.0] * 35))
+    assert not d1.driven and d1.input_min == 0.0  # switched on, never back
+    # the replayed network is the one that ran: its outputs are the rollout's motors
+    r = Rollout(load_spec("obstacle", ["steps=300"])).run(reference("wall_follower"), 3, True)
+    _, _, outs = network_states(reference("wall_follower"), spec, r.trace)
+    assert np.array_equal(outs[1:, 8:10], r.trace["motors"])
+
+
+def test_element_history_counts_every_generation_and_the_population(tmp_path):
+    (tmp_path / "genomes").mkdir()
+    plain = _obstacle_genome({(0, 8): 1.0, (10, 9): 1.0}, [10])
+    loop = _obstacle_genome({(0, 8): 1.0, (10, 10): 2.0, (10, 9): 1.0}, [10])
+    for gen, g in enumerate([plain, loop, loop, loop, plain, loop]):
+        g.save(tmp_path / "genomes" / f"gen_{gen:04d}.json")
+    pop = [{"protected": k == 0, "genome": (loop if k == 0 else plain).to_dict()}
+           for k in range(4)]
+    (tmp_path / "checkpoint.json").write_text(json.dumps({"state": {"population": pop}}))
+    h = element_history(tmp_path)
+    assert h["per_generation"] == [0, 1, 1, 1, 0, 1]
+    assert h["generations_with"] == 4
+    assert h["persistence"] == [3, 1] and h["longest_persistence"] == 3
+    assert h["population_share"] == 0.25
+
+
+def test_coverage_at_two_horizons_and_the_ideal_sweep_ceiling():
+    arena = load_spec("obstacle").arena
+    cells = free_cells(arena)
+    path = np.concatenate([cells[:10], cells[:10], cells[10:30]])  # 40 poses, 30 cells
+    assert coverage_at(path, arena, [9, 19, 39]) == [10 / len(cells), 10 / len(cells),
+                                                     30 / len(cells)]
+    steps, cov = ideal_sweep(arena, sweep_step(load_spec("obstacle")))
+    assert np.all(np.diff(steps) > 0) and np.all(np.diff(cov) > 0)
+    assert cov[-1] > 0.95  # the few cells it cannot reach are walled in by obstacles
+    at70 = steps[np.searchsorted(cov, 0.70)]
+    assert 2500 < at70 < 4500  # the issue's "70 % only after about 3200 steps"
+    assert abs(mean_clearance(np.array([[0.0, 0.45]]), {"size": 1.0}) - 0.05) < 1e-12
+
+
+def test_reference_controllers_explore_and_follow_walls():
+    spec = load_spec("obstacle", ["steps=2000"])
+    res = {name: exploration(reference(name), spec, starts=10, horizons=(2000, 6000))
+           for name in REFERENCE_NAMES}
+    for name, runs in res.items():
+        assert all(reference(name).bias[n] == 0.0 for n in reference(name).noninput_ids)
+        assert sum(r.collided for r in runs) <= 1, name  # both avoid walls
+        assert all(r.coverage[0] <= r.coverage[1] for r in runs)
+        assert all(r.f1 > 0 and r.backwards < 0.05 for r in runs), [r.backwards for r in runs]
+    cov = {n: float(np.median([r.coverage[1] for r in v])) for n, v in res.items()}
+    assert cov["braitenberg_explorer"] > 0.45 and cov["braitenberg_explorer"] > cov[
+        "wall_follower"], cov
+    # the wall follower: a wall within about 10 cm on its left most of the time, on the right
+    # rarely
+    long = dataclasses.replace(spec, steps=6000, terminate_on_collision=False)
+    for r in Rollout(long).run_starts(reference("wall_follower"), [1000, 1001, 1002], True):
+        prox = r.trace["proximity"]
+        assert np.mean(prox[:, :2].max(axis=1) > 100) > 0.6
+        assert np.mean(prox[:, 4:6].max(axis=1) > 100) < 0.3
+    refs = {n: (float(np.median([r.coverage[1] for r in v])),
+                float(np.median([r.clearance for r in v]))) for n, v in res.items()}
+    for name, (c, cl) in refs.items():
+        assert nearest_reference(c, cl, refs) == name
+    # its drive neuron is a switch that no run drives back (inputs are never negative)
+    (d,) = drive_through(reference("braitenberg_explorer"), spec,
+                         Rollout(spec).run(reference("braitenberg_explorer"), 3, True).trace)
+    assert d.element.neurons == (10,) and not d.driven and d.switches == 0
+
+
+def test_circling_optimum_and_driving_direction():
+    spec = load_spec("light")
+    radii = np.arange(0.04, 0.30, 0.01)
+    r, f2 = circling_optimum(spec, radii)
+    assert 0.05 <= r <= 0.25 and f2.max() > f2[0] and f2.max() > f2[-1]
+    assert backwards_share(np.array([[1.0, 1.0], [-1.0, -0.5], [-0.2, 0.5], [0.0, 0.0]])) == 0.25
+
+
+def test_transfer_from_many_starts_gives_a_spread():
+    t = transfer_starts(REFERENCES / "braitenberg_explorer.json", "obstacle", range(10),
+                        duration=1.0)
+    assert len(t.ratios) == 10 and len({r["seed"] for r in t.reports}) == 10
+    assert all(np.isfinite(t.ratios))
+    lo, hi = t.spread
+    assert lo <= t.median <= hi
+    assert 0.5 < t.median < 1.5  # the explorer transfers: ratio near 1
+    assert t.twin in ("default", "measured")
