@@ -70,6 +70,7 @@ def ens3_config(cfg: dict[str, Any]) -> ENS3Config:
     return ENS3Config.from_mapping({
         "population": cfg["population"],
         "pressure": cfg["selection"]["pressure"],
+        "selection": cfg["selection"].get("method", "rank"),
         "variation": cfg["variation"],
         "schedule": schedule,
         "neuron_cost": cfg["costs"]["neuron"],

@@ -24,6 +24,7 @@ robot:
     light: 0.05         # multiplicative, uniform +-5 %
 selection:
   pressure: 4.0         # rank-based: weight exp(-pressure * rank / (n - 1))
+  method: rank          # rank | nerd_poisson (NERD's soft-max Poisson ranking; its pressure is 1.0)
 costs:
   neuron: 0.0           # fitness cost per hidden neuron per evaluation
   synapse: 0.0          # fitness cost per synapse per evaluation
@@ -42,4 +43,5 @@ variation:               # ENS3 variation operator V (docs/algorithm.md justifie
   new_weight: 3.0        # a new synapse starts at U(-3, 3)
   max_hidden: 50
   require_change: true   # redraw a variation pass that left the child unchanged
+  chain: ens3mj          # ens3mj (the rates above) | nerd (NERD's operator chain and rates)
 schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes

@@ -92,3 +92,35 @@ def test_rejects_nan_and_bad_target():
         select([0.0, float("nan")], 5, np.random.default_rng(0))
     with pytest.raises(ValueError):
         select([0.0, 1.0], 1, np.random.default_rng(0))
+
+
+def test_nerd_poisson_ranking_keeps_the_elite_fills_the_population_and_favours_the_best():
+    from ens3_mj.ens3.selection import select_nerd
+
+    rng = np.random.default_rng(0)
+    f = np.array([5.0, 10.0, 1.0, 9.0, -2.0, 0.0])
+    sizes, counts = [], np.zeros(6)
+    for _ in range(200):
+        out = select_nerd(f, 20, rng)
+        assert out[0] == (1, True) and sum(p for _, p in out) == 1
+        sizes.append(len(out))
+        for i, _ in out:
+            counts[i] += 1
+    assert min(sizes) >= 20  # sweeps repeat until the population holds D
+    assert counts[1] > counts[3] > counts[0] > counts[2]  # the soft-max favours the fitter
+    # no spread of fitness: copies of the best fill the population
+    assert select_nerd([3.0, 3.0, 3.0], 5, rng) == [(0, True)] + [(0, False)] * 4
+    a = select_nerd(f, 20, np.random.default_rng(7))
+    assert a == select_nerd(f, 20, np.random.default_rng(7))
+
+
+def test_selection_method_is_a_checked_config_option():
+    import pytest
+
+    from ens3_mj.ens3.algorithm import ENS3Config
+    from ens3_mj.errors import UserError
+
+    assert ENS3Config.from_mapping({"selection": "nerd_poisson"}).to_dict()["selection"] == \
+        "nerd_poisson"
+    with pytest.raises(UserError, match="selection method 'tournament' unknown"):
+        ENS3Config.from_mapping({"selection": "tournament"})

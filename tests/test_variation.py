@@ -188,3 +188,29 @@ def test_from_mapping_rejects(mapping, message):
     with pytest.raises(UserError) as err:
         VariationParams.from_mapping(mapping)
     assert message in str(err.value)
+
+
+def test_nerd_chain_grows_self_loops_with_wide_weights_and_leaves_fixed_biases_alone():
+    import numpy as np
+
+    from ens3_mj.ens3.genome import Genome
+    from ens3_mj.ens3.variation import VariationParams, mutate
+
+    p = VariationParams(chain="nerd", evolve_bias=False)
+    rng = np.random.default_rng(1)
+    g = Genome.initial([f"ir{i}" for i in range(8)], ["motor_left", "motor_right"])
+    loops, weights = 0, []
+    for _ in range(60):
+        g = mutate(g, p, rng)
+        g.validate()
+        assert all(b == 0.0 for b in g.bias.values())
+        loops += sum(s == t for s, t in g.synapses)
+        weights += list(g.synapses.values())
+    assert loops > 0  # self-loops are allowed
+    assert max(abs(w) for w in weights) > 5.0 and max(abs(w) for w in weights) <= 10.0
+    assert g.n_hidden <= p.max_hidden
+    import pytest
+
+    from ens3_mj.errors import UserError
+    with pytest.raises(UserError, match="variation.chain must be one of ens3mj, nerd"):
+        VariationParams.from_mapping({"chain": "neat"})

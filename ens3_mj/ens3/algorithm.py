@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ens3_mj.ens3.genome import Genome
-from ens3_mj.ens3.selection import select
+from ens3_mj.ens3.selection import select, select_nerd
 from ens3_mj.ens3.variation import VariationParams, check_field, mutate
 from ens3_mj.errors import UserError
 
@@ -27,7 +27,10 @@ STATE_VERSION = 1
 #: Episode seeds are drawn from [0, SEED_LIMIT).
 SEED_LIMIT = 2**31 - 1
 
-_CONFIG_KEYS = ("population", "pressure", "variation", "schedule", "neuron_cost", "synapse_cost")
+_CONFIG_KEYS = ("population", "pressure", "variation", "schedule", "neuron_cost", "synapse_cost",
+                "selection")
+#: Selection rules: ours (rank-based, selection.select) and NERD's soft-max Poisson ranking.
+SELECTIONS = ("rank", "nerd_poisson")
 
 
 def _number(value: Any, key: str, minimum: float = 0.0) -> float:
@@ -48,8 +51,12 @@ class ENS3Config:
     schedule: dict[int, dict[str, Any]] = field(default_factory=dict)
     neuron_cost: float = 0.0
     synapse_cost: float = 0.0
+    selection: str = "rank"  # or "nerd_poisson" (selection.select_nerd), for comparison
 
     def __post_init__(self) -> None:
+        if self.selection not in SELECTIONS:
+            raise UserError(f"selection method {self.selection!r} unknown; use one of "
+                            f"{', '.join(SELECTIONS)}")
         p = self.population
         if isinstance(p, bool) or not isinstance(p, int) or p < 2:
             raise UserError(
@@ -100,6 +107,7 @@ class ENS3Config:
             "schedule": {str(k): dict(v) for k, v in sorted(self.schedule.items())},
             "neuron_cost": self.neuron_cost,
             "synapse_cost": self.synapse_cost,
+            "selection": self.selection,
         }
 
 
@@ -267,7 +275,8 @@ class ENS3:
         fitness = (
             task - cfg.neuron_cost * np.asarray(n_hidden) - cfg.synapse_cost * np.asarray(n_syn)
         )
-        chosen = select(fitness, cfg.population, self.rng, cfg.pressure)
+        rule = select_nerd if cfg.selection == "nerd_poisson" else select
+        chosen = rule(fitness, cfg.population, self.rng, cfg.pressure)
         best = chosen[0][0]  # the protected copy: highest fitness, ties to the lower index
         offspring = [0] * len(genomes)
         for i, _ in chosen:

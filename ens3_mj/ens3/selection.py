@@ -14,6 +14,7 @@ explode), and only the elite survives unmutated (as in NERD, where other parents
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -82,3 +83,50 @@ def _as_fitness(fitness: Sequence[float] | np.ndarray) -> np.ndarray:
             f"fitness of individual {int(bad[0])} is NaN; the evaluator must return numbers"
         )
     return f
+
+
+def select_nerd(
+    fitness: Sequence[float] | np.ndarray,
+    target: int,
+    rng: np.random.Generator,
+    pressure: float = 1.0,
+    preserved: int = 1,
+) -> list[tuple[int, bool]]:
+    """NERD's PoissonDistributionRanking (docs: /work/shared/reference/ens3.md section 1.4),
+    for comparison with `select`: the best `preserved` parents carried over unmutated;
+    fitness shifted to >= 0 and divided by the best, f_i in [0, 1]; soft-max shares
+    o_i = exp(-pressure (1 - f_i) / var(f)) / sum; k_i ~ Poisson(z o_i), z = max(1, D - P);
+    every other parent with k_i >= 1 stays too, mutated (NERD mutates unprotected survivors
+    in place); sweeps repeat, each with the Poisson limit e^-b scaled by a further 0.9 (the
+    mean grows by 0.105 per sweep), until the population holds >= D. Degenerate fitness (best
+    0, no variance) fills the population with copies of the best. Same output format as
+    `select`: (parent_index, protected), protected ones first."""
+    if target < 2:
+        raise ValueError(f"target population size must be >= 2, got {target}")
+    f = _as_fitness(fitness)
+    by_rank = np.argsort(ranks(f)).tolist()
+    elite = by_rank[: max(1, min(preserved, f.size))]
+    out: list[tuple[int, bool]] = [(i, True) for i in elite]
+    shift = -min(0.0, float(f.min()))
+    top = float(f.max()) + shift
+    norm = (f + shift) / top if top > 0 else np.zeros_like(f)
+    var = float(np.var(norm, ddof=1)) if f.size > 1 else 0.0
+    if top <= 0 or var <= 0:
+        return out + [(elite[0], False)] * max(0, target - len(out))
+    share = np.exp(-float(pressure) * (1.0 - norm) / var)
+    share /= share.sum()
+    births = max(1, target - len(elite)) * share
+    kept: set[int] = set(elite)
+    children = np.zeros(f.size, dtype=np.int64)
+    boost = 1.0
+    for _ in range(MAX_REDRAWS):
+        children += rng.poisson(births - math.log(boost))
+        survivors = [i for i in by_rank if children[i] > 0 and i not in kept]
+        if len(out) + len(survivors) + int(children.sum()) >= target:
+            break
+        boost *= 0.9
+    for i in by_rank:
+        if i not in kept and children[i] > 0:
+            out.append((i, False))  # the surviving parent, mutated in place as in NERD
+        out.extend([(i, False)] * int(children[i]))
+    return out

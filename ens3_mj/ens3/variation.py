@@ -43,7 +43,17 @@ _KINDS: dict[str, str] = {
     "new_weight": "nonneg",
     "max_hidden": "count",
     "require_change": "bool",
+    "chain": "choice",
 }
+#: Operator chains: ours (the per-element rates of VariationParams) and NERD's, with NERD's
+#: default rates (/work/shared/reference/ens3.md section 1.3), for comparison.
+CHAINS = ("ens3mj", "nerd")
+#: NERD's ENS3 chain defaults: (trials, probability per trial) of each structural operator,
+#: new synapse weights U(-10, 10) (inserted at 0, then InitSynapses), new biases U(-2, 2),
+#: weight and bias changes N(0, 1) with probability 0.5 each.
+NERD = {"remove_neuron": (5, 0.5), "remove_synapse": (5, 0.5), "remove_bias": (10, 0.05),
+        "insert_neuron": (5, 0.5), "insert_synapse": (10, 0.5), "insert_bias": (10, 0.05),
+        "new_weight": 10.0, "new_bias": 2.0, "p_change": 0.5, "sigma": 1.0}
 
 #: How many times a pass is redrawn when ``require_change`` finds the child equal to its parent.
 MAX_TRIES = 100
@@ -55,6 +65,10 @@ def check_field(name: str, value: Any, where: str = "variation") -> Any:
     if kind is None:
         raise UserError(f"{where}: unknown key {name!r}; valid keys are {', '.join(_KINDS)}")
     key = f"{where}.{name}"
+    if kind == "choice":
+        if value not in CHAINS:
+            raise UserError(f"{key} must be one of {', '.join(CHAINS)}, got {value!r}")
+        return value
     if kind == "bool":
         if not isinstance(value, bool):
             raise UserError(f"{key} must be true or false, got {value!r}")
@@ -95,6 +109,8 @@ class VariationParams:
     new_weight: float = 3.0  # new synapse weight ~ U(-new_weight, new_weight)
     max_hidden: int = 50  # no neuron insertion beyond this many hidden neurons (NERD: 50)
     require_change: bool = True  # redraw a pass that left the child equal to its parent
+    chain: str = "ens3mj"  # "nerd": NERD's operator chain and rates (NERD), bounds and
+    #                         max_hidden and evolve_bias from here
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -134,8 +150,9 @@ def mutate(genome: Genome, params: VariationParams, rng: np.random.Generator) ->
     """
     tries = MAX_TRIES if params.require_change else 1
     child = genome
+    once = _mutate_nerd if params.chain == "nerd" else _mutate_once
     for _ in range(tries):
-        child = _mutate_once(genome, params, rng)
+        child = once(genome, params, rng)
         if not params.require_change or not _same_network(child, genome):
             break
     return child
@@ -227,3 +244,60 @@ def _new_weight(p: VariationParams, rng: np.random.Generator) -> float:
 
 def _clip(x: float, bound: float) -> float:
     return min(bound, max(-bound, x))
+
+
+def _mutate_nerd(parent: Genome, p: VariationParams, rng: np.random.Generator) -> Genome:
+    """One pass of NERD's ENS3 chain in its order (remove neurons, synapses, biases; insert
+    neurons, synapses, biases; change biases, weights) with its default rates (NERD): each
+    structural operator makes `trials` attempts of probability `p`; a new neuron comes
+    without synapses, a new synapse joins any neuron to any non-input neuron (self-loops and
+    recurrence allowed, no duplicates) with a weight drawn from U(-10, 10). Bias operators
+    run only when ``evolve_bias``; weights and biases are clipped to the bounds of ``p``."""
+    g = parent.copy()
+    g.meta = {}
+    syn, bias = g.synapses, g.bias
+
+    def trials(name: str) -> int:
+        n, prob = NERD[name]
+        return int(np.sum(rng.random(n) < prob))
+
+    for _ in range(trials("remove_neuron")):
+        if g.hidden:
+            h = g.hidden.pop(int(rng.integers(len(g.hidden))))
+            del bias[h]
+            for key in [k for k in syn if h in k]:
+                del syn[key]
+    for _ in range(trials("remove_synapse")):
+        if syn:
+            keys = sorted(syn)
+            del syn[keys[int(rng.integers(len(keys)))]]
+    if p.evolve_bias:
+        for _ in range(trials("remove_bias")):
+            ids = g.noninput_ids
+            bias[ids[int(rng.integers(len(ids)))]] = 0.0
+    for _ in range(trials("insert_neuron")):
+        if len(g.hidden) < p.max_hidden:
+            g.hidden.append(g.next_id)
+            bias[g.next_id] = 0.0
+            g.next_id += 1
+    for _ in range(trials("insert_synapse")):
+        pool, targets = g.neuron_ids, g.noninput_ids
+        s = pool[int(rng.integers(len(pool)))]
+        t = targets[int(rng.integers(len(targets)))]
+        if (s, t) not in syn:
+            syn[(s, t)] = _clip(float(rng.uniform(-NERD["new_weight"], NERD["new_weight"])),
+                                p.weight_bound)
+    if p.evolve_bias:
+        for _ in range(trials("insert_bias")):
+            zero = [n for n in g.noninput_ids if bias[n] == 0.0]
+            if zero:
+                n = zero[int(rng.integers(len(zero)))]
+                bias[n] = _clip(float(rng.uniform(-NERD["new_bias"], NERD["new_bias"])),
+                                p.bias_bound)
+        for n in g.noninput_ids:
+            if bias[n] != 0.0 and rng.random() < NERD["p_change"]:
+                bias[n] = _clip(bias[n] + float(rng.normal(0.0, NERD["sigma"])), p.bias_bound)
+    for key in sorted(syn):
+        if rng.random() < NERD["p_change"]:
+            syn[key] = _clip(syn[key] + float(rng.normal(0.0, NERD["sigma"])), p.weight_bound)
+    return g
