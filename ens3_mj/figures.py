@@ -133,3 +133,36 @@ def fig_network(genome, title: str, path: str | Path | None = None, ax=None):
         fig.tight_layout()
         fig.savefig(path, dpi=110)
     return fig or ax.figure
+
+
+def fig_study(rows: dict[str, dict[int, dict]], metrics: list[tuple[str, str]],
+              path: str | Path | None = None):
+    """The factor study: one panel per metric, one column per cell; each seed a dot, the
+    median over seeds a bar with its bootstrap 90 % interval."""
+    from .study import bootstrap_median
+
+    plt = _plt()
+    shown = [(k, h) for k, h in metrics if any(k in r for c in rows.values() for r in c.values())]
+    ncol = 3
+    nrow = max(1, -(-len(shown) // ncol))
+    cells = list(rows)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 2.6 * nrow), squeeze=False)
+    for ax, (key, head) in zip(axes.ravel(), shown, strict=False):
+        for x, cell in enumerate(cells):
+            vals = [float(r[key]) for r in rows[cell].values() if key in r]
+            vals = [v for v in vals if v == v]
+            if not vals:
+                continue
+            ax.plot([x] * len(vals), vals, "o", ms=3, color="grey", alpha=0.7)
+            med, lo, hi = bootstrap_median(vals)
+            ax.errorbar([x], [med], yerr=[[med - lo], [hi - med]], fmt="s", ms=5,
+                        color="C0", capsize=3)
+        ax.set_title(head, fontsize=9)
+        ax.set_xticks(range(len(cells)))
+        ax.set_xticklabels(cells, rotation=60, ha="right", fontsize=7)
+    for ax in axes.ravel()[len(shown):]:
+        ax.axis("off")
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=110)
+    return fig

@@ -1,0 +1,541 @@
+"""`python -m ens3_mj.study [scale=reduced|paper] [seeds=3] [cells=a,b] [runs=DIR] ...`
+
+The factor study of issue 12: a grid of configurations (cells) x seeds, each evolved with
+the same code path as `python -m ens3_mj.evolve` (pool locally, `evaluator=ray
+ray_address=...` for a cluster) and its last best measured for the claims (best F1, coverage
+at two horizons and collisions from fresh starts, bistable elements, light ring radius, dark
+turning radius intact and ablated, transfer ratio on the virtual Khepera); STUDY.md gets one
+row per cell, medians over seeds with a bootstrap 90 % interval, and a figure.
+
+The grid is data (tasks/_study.yaml, or grid=FILE): cells of config overrides on the default
+world. A key the tasks do not have is refused in one line. Finished runs (checkpoint at the
+last generation) and their measurements (study_metrics.json in the run folder) are reused, so
+a rerun only does what is missing.
+
+Keys: grid, scale, seeds, cells, runs (default runs/study), report (default STUDY.md), docs
+(figure folder, default docs/study), workers, evaluator (pool|ray), ray_address.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .config import TaskSpec, compose, known_tasks, to_dict
+from .ens3.genome import Genome, atomic_write_text
+from .errors import UserError, run_cli
+from .paths import tasks_dir
+
+EXPERIMENTS = ("obstacle", "light")
+CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
+#: Config keys that say how a run is executed, not what it is: they may differ on reuse.
+EXECUTION_KEYS = {"out", "workers", "evaluator", "ray_address", "log"}
+KEYS = {"grid", "scale", "seeds", "cells", "runs", "report", "docs", "workers", "evaluator",
+        "ray_address"}
+#: The table's columns: (metric key, heading, digits).
+COLUMNS = [("best_F1", "best F1", 0), ("coverage_short", "coverage {h0}", 2),
+           ("coverage_long", "coverage {h1}", 2), ("collisions", "collisions / {n}", 1),
+           ("bistable_last", "bistable (obstacle best)", 1),
+           ("bistable_generations", "gens with bistable", 2),
+           ("ring_radius_m", "light ring radius m", 3),
+           ("dark_radius_m", "dark radius m", 3), ("ablated_dark_radius_m", "ablated m", 3),
+           ("transfer_obstacle", "transfer obstacle", 2),
+           ("transfer_light", "transfer light", 2)]
+
+
+@dataclasses.dataclass
+class Settings:
+    grid: Path = dataclasses.field(default_factory=lambda: tasks_dir() / "_study.yaml")
+    scale: str | None = None
+    seeds: int | None = None
+    cells: list[str] | None = None
+    runs: Path = Path("runs/study")
+    report: Path = Path("STUDY.md")
+    docs: Path = Path("docs/study")
+    workers: int = 0
+    evaluator: str = "pool"
+    ray_address: str | None = None
+
+
+@dataclasses.dataclass
+class Plan:
+    """One run of the grid: a cell's experiment with one seed."""
+
+    cell: str
+    experiment: str
+    task: str
+    seed: int
+    overrides: list[str]  # key=value, Hydra syntax, as `python -m ens3_mj.evolve` takes
+    out: Path
+    generations: int
+
+
+# -- the grid ----------------------------------------------------------------------------------
+
+def load_grid(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise UserError(f"grid file {path} not found; give grid=FILE (see tasks/_study.yaml)")
+    try:
+        grid = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise UserError(f"{path} is not valid YAML ({' '.join(str(exc).split())})") from None
+    if not isinstance(grid, dict) or not isinstance(grid.get("cells"), dict) or not grid["cells"]:
+        raise UserError(f"{path} needs a 'cells' mapping of name: overrides (see "
+                        "tasks/_study.yaml)")
+    if not isinstance(grid.get("scales"), dict) or not grid["scales"]:
+        raise UserError(f"{path} needs a 'scales' mapping (e.g. reduced: {{obstacle: ...}})")
+    for name, cell in grid["cells"].items():
+        cell = cell or {}
+        if not isinstance(cell, dict) or set(cell) - CELL_KEYS:
+            bad = sorted(set(cell) - CELL_KEYS) if isinstance(cell, dict) else cell
+            raise UserError(f"cell {name!r}: {bad} is not a cell key; use "
+                            f"{', '.join(sorted(CELL_KEYS))}")
+    return grid
+
+
+def _value(v: Any) -> str:
+    """A YAML value as a Hydra override value."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, int | float | str):
+        return str(v)
+    if isinstance(v, list) and all(isinstance(x, int | float | str) for x in v):
+        return "[" + ",".join(_value(x) for x in v) + "]"
+    raise UserError(f"override value {v!r} is not a number, string, boolean or list of them")
+
+
+def _has_key(cfg: dict[str, Any], dotted: str) -> bool:
+    node: Any = cfg
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def scale_of(grid: dict[str, Any], s: Settings) -> tuple[str, dict[str, Any]]:
+    name = s.scale or str(grid.get("scale", "reduced"))
+    if name not in grid["scales"]:
+        raise UserError(f"scale={name!r} unknown; the grid has {', '.join(grid['scales'])}")
+    return name, grid["scales"][name] or {}
+
+
+def measure_settings(grid: dict[str, Any], scale: dict[str, Any]) -> dict[str, Any]:
+    m = {"horizons": [5000, 20000], "starts": 10, "light_starts": 10, "dark_starts": 3,
+         "dark_steps": 2000, "transfer_starts": 10, "transfer_duration": 10.0}
+    m.update(grid.get("measure") or {})
+    m.update(scale.get("measure") or {})
+    if len(m["horizons"]) != 2:
+        raise UserError(f"measure.horizons must list two step counts, got {m['horizons']}")
+    return m
+
+
+def plans(grid: dict[str, Any], s: Settings) -> list[Plan]:
+    """Every run of the selected cells x seeds, its overrides checked against the task."""
+    names = s.cells or list(grid["cells"])
+    missing = [c for c in names if c not in grid["cells"]]
+    if missing:
+        raise UserError(f"cell {missing[0]!r} is not in {s.grid}; cells: "
+                        f"{', '.join(grid['cells'])}")
+    _, scale = scale_of(grid, s)
+    seeds = s.seeds if s.seeds is not None else int(grid.get("seeds", 3))
+    out = []
+    defaults: dict[str, dict[str, Any]] = {}
+    for name in names:
+        cell = grid["cells"][name] or {}
+        exps = cell.get("experiments") or grid.get("experiments") or list(EXPERIMENTS)
+        for exp in exps:
+            if exp not in EXPERIMENTS:
+                raise UserError(f"cell {name!r}: experiment {exp!r} unknown; use "
+                                f"{', '.join(EXPERIMENTS)}")
+            task = (cell.get("task") or {}).get(exp, exp)
+            if task not in known_tasks():
+                raise UserError(f"cell {name!r}: task {task!r} unknown; known tasks: "
+                                f"{', '.join(known_tasks())}")
+            sets = {**(cell.get("set") or {}), **(cell.get(exp) or {})}
+            if task not in defaults:
+                defaults[task] = to_dict(compose(task))
+            for key in sets:
+                if not _has_key(defaults[task], key):
+                    raise UserError(f"cell {name!r}: unknown config key {key!r} for task "
+                                    f"{task} (not in tasks/{task}.yaml or _defaults.yaml); "
+                                    "fix the grid or use a version that has the key")
+            evo = dict(scale.get(exp) or {})
+            over = [f"{k}={_value(v)}" for k, v in {**evo, **sets}.items()]
+            gens = int(evo.get("generations", defaults[task]["generations"]))
+            for seed in range(seeds):
+                out.append(Plan(name, exp, task, seed, [f"seed={seed}", *over],
+                                s.runs / name / f"{exp}-seed{seed}", gens))
+    return out
+
+
+# -- running -----------------------------------------------------------------------------------
+
+def _config_of(plan: Plan) -> dict[str, Any]:
+    return to_dict(compose(plan.task, plan.overrides))
+
+
+def _strip(cfg: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in cfg.items() if k not in EXECUTION_KEYS}
+
+
+def finished(run: Path, generations: int) -> bool:
+    """A run folder is complete when its checkpoint stands at the last generation."""
+    ck = run / "checkpoint.json"
+    if not ck.is_file():
+        return False
+    try:
+        return int(json.loads(ck.read_text())["generation"]) >= generations
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        raise UserError(f"{ck} is corrupt; delete {run} to evolve it again") from None
+
+
+def ensure(plan: Plan, s: Settings) -> Path:
+    """The finished run folder of `plan`: reused, resumed, or evolved through evolve.main."""
+    from .evolve import main as evolve
+
+    run = plan.out
+    if (run / "config.yaml").is_file():
+        have = _strip(to_dict(yaml.safe_load((run / "config.yaml").read_text())))
+        want = _strip(_config_of(plan))
+        if have != want:
+            diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+            raise UserError(f"{run} was evolved with another config ({diff[0]} differs); "
+                            "delete it or choose another runs=DIR")
+    if finished(run, plan.generations):
+        return run
+    execution = [f"workers={s.workers}", f"evaluator={s.evaluator}"]
+    if s.ray_address:
+        execution.append(f"ray_address={s.ray_address}")
+    if (run / "checkpoint.json").is_file():
+        code = evolve([f"resume={run}", *execution])
+    else:
+        code = evolve([f"task={plan.task}", *plan.overrides, f"out={run}", "log=none",
+                       *execution])
+    if code != 0:
+        raise UserError(f"evolution of {run} stopped (exit {code}); rerun to resume it")
+    return run
+
+
+# -- measuring ---------------------------------------------------------------------------------
+
+def _last_best(run: Path) -> tuple[int, Genome, TaskSpec, dict[str, Any]]:
+    from .evolve import RunDir
+
+    rd = RunDir(run)
+    cfg = rd.load_config()
+    g = rd.generations()[-1]
+    return g, Genome.load(rd.genome_file(g)), TaskSpec.from_config(cfg), cfg
+
+
+def _median(xs: list[float]) -> float:
+    xs = [float(x) for x in xs if x == x]
+    return float(statistics.median(xs)) if xs else math.nan
+
+
+def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
+    from .analysis import drive_through, element_history, exploration, transfer_starts
+    from .evaluator import Rollout
+    from .figures import read_history
+
+    g, genome, spec, cfg = _last_best(run)
+    h0, h1 = (int(x) for x in m["horizons"])
+    ex = exploration(genome, spec, int(m["starts"]), (h0, h1))
+    hist = element_history(run)
+    trace = Rollout(spec).run(genome, 1000, trace=True).trace
+    tr = transfer_starts(run / "genomes" / f"gen_{g:04d}.json", cfg["task"],
+                         range(int(m["transfer_starts"])), float(m["transfer_duration"]))
+    return {"generation_obstacle": g,
+            "best_F1": float(read_history(run)["best_task_fitness"][-1]),
+            "coverage_short": _median([e.coverage[0] for e in ex]),
+            "coverage_long": _median([e.coverage[1] for e in ex]),
+            "collisions": int(sum(e.collided for e in ex)), "starts": len(ex),
+            "clearance_m": _median([e.clearance for e in ex]),
+            "backwards_obstacle": _median([e.backwards for e in ex]),
+            "bistable_last": hist["per_generation"][-1],
+            "bistable_generations": hist["generations_with"] / max(len(hist["generations"]), 1),
+            "bistable_persistence": hist["longest_persistence"],
+            "bistable_population": hist["population_share"],
+            "bistable_driven": sum(d.driven for d in drive_through(genome, spec, trace)),
+            "transfer_obstacle": tr.median, "transfer_obstacle_p10_p90": list(tr.spread),
+            "twin_obstacle": tr.twin}
+
+
+def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
+    from .analysis import (
+        ablate,
+        backwards_share,
+        element_history,
+        lamp_approach,
+        transfer_starts,
+        turning_radius,
+        without_lamps,
+    )
+    from .evaluator import Rollout
+    from .figures import read_history
+
+    g, genome, spec, cfg = _last_best(run)
+    app = lamp_approach(genome, spec, int(m["light_starts"]), seed=2000)
+    dark = without_lamps(dataclasses.replace(spec, steps=int(m["dark_steps"])))
+    seeds = [5000 + k for k in range(int(m["dark_starts"]))]
+    radius = [_median([turning_radius(r.trace["pose"]) for r in
+                       Rollout(dark).run_starts(x, seeds, trace=True)])
+              for x in (genome, ablate(genome, "proximity"))]
+    back = [backwards_share(r.trace["motors"])
+            for r in Rollout(spec).run_starts(genome, [2000, 2001], trace=True)]
+    tr = transfer_starts(run / "genomes" / f"gen_{g:04d}.json", cfg["task"],
+                         range(int(m["transfer_starts"])), float(m["transfer_duration"]))
+    return {"generation_light": g,
+            "best_F2": float(read_history(run)["best_task_fitness"][-1]),
+            "ring_radius_m": _median([a.mean_distance_second_half for a in app]),
+            "reach_fraction": sum(a.reached for a in app) / len(app),
+            "backwards_light": _median(back),
+            "dark_radius_m": radius[0], "ablated_dark_radius_m": radius[1],
+            "bistable_last_light": element_history(run)["per_generation"][-1],
+            "transfer_light": tr.median, "transfer_light_p10_p90": list(tr.spread),
+            "twin_light": tr.twin}
+
+
+def measured(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, Any]:
+    """The run's claim metrics, from study_metrics.json when it was measured the same way on
+    the same last generation."""
+    from .evolve import RunDir
+
+    f = run / "study_metrics.json"
+    last = RunDir(run).generations()[-1]
+    if f.is_file():
+        try:
+            old = json.loads(f.read_text())
+            if old.get("measure") == m and old["metrics"][f"generation_{experiment}"] == last:
+                return old["metrics"]
+        except (json.JSONDecodeError, KeyError, TypeError):
+            pass  # measured again below
+    t0 = time.perf_counter()
+    metrics = (measure_obstacle if experiment == "obstacle" else measure_light)(run, m)
+    metrics[f"measure_s_{experiment}"] = round(time.perf_counter() - t0, 1)
+    atomic_write_text(f, json.dumps({"measure": m, "metrics": metrics}, indent=1))
+    return metrics
+
+
+def references(cell: str, plan: Plan, m: dict[str, Any], s: Settings) -> dict[str, Any]:
+    """The hand-built references measured in the cell's obstacle world (cached)."""
+    from .analysis import REFERENCE_NAMES, exploration, reference
+
+    f = s.runs / cell / "references.json"
+    if f.is_file():
+        old = json.loads(f.read_text())
+        if old.get("measure") == m:
+            return old["references"]
+    spec = TaskSpec.from_config(_config_of(plan))
+    out = {}
+    for name in REFERENCE_NAMES:
+        ex = exploration(reference(name), spec, int(m["starts"]), tuple(m["horizons"]))
+        out[name] = {"F1": _median([e.f1 for e in ex]),
+                     "coverage_short": _median([e.coverage[0] for e in ex]),
+                     "coverage_long": _median([e.coverage[1] for e in ex]),
+                     "collisions": int(sum(e.collided for e in ex)),
+                     "clearance_m": _median([e.clearance for e in ex])}
+    f.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(f, json.dumps({"measure": m, "references": out}, indent=1))
+    return out
+
+
+# -- summarising -------------------------------------------------------------------------------
+
+def bootstrap_median(xs: list[float], level: float = 0.90, n: int = 2000, seed: int = 0
+                     ) -> tuple[float, float, float]:
+    """Median of `xs` and a bootstrap `level` interval of it (seeds resampled with
+    replacement `n` times, percentile interval; fixed generator, so reruns agree)."""
+    x = np.array([v for v in xs if v == v], dtype=float)
+    if not x.size:
+        return math.nan, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    meds = np.median(x[rng.integers(0, x.size, size=(n, x.size))], axis=1)
+    a = (1 - level) / 2
+    return float(np.median(x)), float(np.quantile(meds, a)), float(np.quantile(meds, 1 - a))
+
+
+def _fmt(v: Any, nd: int) -> str:
+    if isinstance(v, float):
+        return "nan" if v != v else f"{v:.{nd}f}"
+    return str(v)
+
+
+def summarise(rows: dict[str, dict[int, dict[str, Any]]]) -> dict[str, dict[str, tuple]]:
+    """Per cell and metric: (median, low, high) over seeds."""
+    out: dict[str, dict[str, tuple]] = {}
+    for cell, by_seed in rows.items():
+        out[cell] = {}
+        for key, _, _ in COLUMNS:
+            vals = [r[key] for r in by_seed.values() if key in r]
+            if vals:
+                out[cell][key] = bootstrap_median(vals)
+    return out
+
+
+def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[str, Any],
+                 done: list[tuple[Plan, Path]], rows: dict[str, dict[int, dict[str, Any]]],
+                 refs: dict[str, dict[str, Any]], figure: str | None) -> None:
+    from .analysis import REFERENCE_NAMES, ideal_sweep, nearest_reference, sweep_step
+    from .figures import read_history
+
+    h0, h1 = m["horizons"]
+    summary = summarise(rows)
+    heads = [h.format(h0=h0, h1=h1, n=m["starts"]) for _, h, _ in COLUMNS]
+    lines = ["# Factor study", "",
+             f"Generated by `python -m ens3_mj.study` on {time.strftime('%Y-%m-%d')} from the "
+             f"run folders under `{s.runs}` (grid {s.grid.name}).", "",
+             f"**Scale: {scale_name}**: " + "; ".join(
+                 f"{e} {v.get('generations')} generations x population {v.get('population')} x "
+                 f"{v.get('steps')} steps" for e, v in scale.items() if e in EXPERIMENTS) + ".",
+             f"Measured on each run's last best: coverage of the free 5 cm cells at {h0} and "
+             f"{h1} steps and collisions from {m['starts']} fresh starts (one episode of {h1} "
+             "steps that runs on after a contact); bistable = positive loops with gain > 1 "
+             "(analysis.bistable_elements) in the best of the last generation and the share of "
+             f"generations whose best holds one; light ring radius = median over "
+             f"{m['light_starts']} starts of the mean lamp distance in the second half; dark "
+             f"radius = median turning radius over {m['dark_starts']} starts of "
+             f"{m['dark_steps']} steps without a lamp, intact and without the proximity "
+             f"synapses; transfer = median robot/sim fitness over {m['transfer_starts']} "
+             f"virtual-Khepera checks of {m['transfer_duration']} s. Each cell: median over "
+             "seeds [bootstrap 90 % interval].", "",
+             "| cell | seeds | " + " | ".join(heads) + " |",
+             "|---|---|" + "---|" * len(heads)]
+    for cell, stats in summary.items():
+        n = len(rows[cell])
+        vals = []
+        for key, _, nd in COLUMNS:
+            if key in stats:
+                med, lo, hi = stats[key]
+                vals.append(f"{_fmt(med, nd)} [{_fmt(lo, nd)}, {_fmt(hi, nd)}]")
+            else:
+                vals.append("-")
+        lines.append(f"| {cell} | {n} | " + " | ".join(vals) + " |")
+    lines += ["", "Reference controllers (ens3_mj/references, hand-built, zero biases) in each "
+              "cell's obstacle world, and which one each evolved best resembles (nearest in "
+              "coverage at the long horizon and mean wall distance / 10 cm):", "",
+              f"| cell | controller | F1 | coverage {h0} | coverage {h1} | collisions | "
+              "wall distance m | resembles |", "|---|---|---|---|---|---|---|---|"]
+    for cell, ref in refs.items():
+        feats = {k: (v["coverage_long"], v["clearance_m"]) for k, v in ref.items()}
+        for name in REFERENCE_NAMES:
+            r = ref[name]
+            lines.append(f"| {cell} | {name} | {r['F1']:.0f} | {r['coverage_short']:.2f} | "
+                         f"{r['coverage_long']:.2f} | {r['collisions']} | "
+                         f"{r['clearance_m']:.3f} | |")
+        for seed, r in sorted(rows[cell].items()):
+            if "coverage_long" in r:
+                near = nearest_reference(r["coverage_long"], r["clearance_m"], feats)
+                lines.append(f"| {cell} | obstacle best, seed {seed} | {r['best_F1']:.0f} | "
+                             f"{r['coverage_short']:.2f} | {r['coverage_long']:.2f} | "
+                             f"{r['collisions']} | {r['clearance_m']:.3f} | {near} |")
+    if refs:
+        cell0 = next(iter(refs))
+        plan0 = next(p for p, _ in done if p.cell == cell0 and p.experiment == "obstacle")
+        spec = TaskSpec.from_config(_config_of(plan0))
+        steps, cov = ideal_sweep(spec.arena, sweep_step(spec))
+        at = [float(np.interp(h, steps, cov)) for h in (h0, h1)]
+        lines += ["", f"Ceiling (ideal sweep with the true map, {cell0}'s arena): "
+                  f"{at[0]:.2f} at {h0} steps, {at[1]:.2f} at {h1} steps; 70 % after "
+                  f"{steps[np.searchsorted(cov, 0.7)]:.0f} steps."]
+    lines += ["", "Per run (the numbers above come from these folders: history.csv and "
+              "study_metrics.json):", "",
+              "| run | generations | evolution wall time min | key metrics |",
+              "|---|---|---|---|"]
+    for plan, run in done:
+        r = rows[plan.cell][plan.seed]
+        wall = float(read_history(run, "timing.csv")["wall_s"].sum())
+        keys = [k for k, _, _ in COLUMNS if k in r and (
+            (plan.experiment == "obstacle") == (k not in ("ring_radius_m", "dark_radius_m",
+                                                          "ablated_dark_radius_m",
+                                                          "transfer_light")))]
+        txt = ", ".join(f"{k} {_fmt(r[k], 3)}" for k in keys)
+        lines.append(f"| {run.as_posix()} | {plan.generations} | {wall / 60:.2f} | {txt} |")
+    if figure:
+        lines += ["", f"![study]({figure})"]
+    atomic_write_text(s.report, "\n".join(lines) + "\n")
+    atomic_write_text(s.report.with_suffix(".json"), json.dumps(
+        {"scale": scale_name, "measure": m, "summary": summary, "rows": rows,
+         "references": refs}, indent=1, default=str))
+
+
+# -- command line ------------------------------------------------------------------------------
+
+def parse(argv: list[str]) -> Settings:
+    s = Settings()
+    for a in argv:
+        if "=" not in a:
+            raise UserError(f"argument {a!r} is not key=value; see --help")
+        k, v = a.split("=", 1)
+        if k not in KEYS:
+            raise UserError(f"unknown key {k!r}; use {', '.join(sorted(KEYS))}")
+        if k in ("seeds", "workers") and not v.isdigit():
+            raise UserError(f"{k}={v!r}: give a whole number, e.g. {k}=3")
+        if k == "seeds":
+            s.seeds = int(v)
+            if s.seeds < 1:
+                raise UserError("seeds must be at least 1")
+        elif k == "workers":
+            s.workers = int(v)
+        elif k == "cells":
+            s.cells = [c.strip() for c in v.split(",") if c.strip()]
+        elif k == "evaluator":
+            if v not in ("pool", "ray"):
+                raise UserError(f"evaluator={v!r} unknown; use pool or ray")
+            s.evaluator = v
+        elif k == "ray_address":
+            s.ray_address = v
+        elif k == "scale":
+            s.scale = v
+        else:
+            setattr(s, k, Path(v))
+    return s
+
+
+def main(argv: list[str]) -> int:
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    s = parse(argv)
+    grid = load_grid(s.grid)
+    scale_name, scale = scale_of(grid, s)
+    m = measure_settings(grid, scale)
+    todo = plans(grid, s)  # every key checked before anything runs
+    done: list[tuple[Plan, Path]] = []
+    for plan in todo:
+        done.append((plan, ensure(plan, s)))
+    rows: dict[str, dict[int, dict[str, Any]]] = {}
+    refs: dict[str, dict[str, Any]] = {}
+    for plan, run in done:
+        t0 = time.perf_counter()
+        metrics = measured(run, plan.experiment, m)
+        rows.setdefault(plan.cell, {}).setdefault(plan.seed, {}).update(metrics)
+        if plan.experiment == "obstacle" and plan.cell not in refs:
+            refs[plan.cell] = references(plan.cell, plan, m, s)
+        print(f"{run}: measured ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    from .figures import fig_study
+
+    s.docs.mkdir(parents=True, exist_ok=True)
+    fig = s.docs / "study.png"
+    fig_study(rows, [(k, h.format(h0=m["horizons"][0], h1=m["horizons"][1], n=m["starts"]))
+                     for k, h, _ in COLUMNS], fig)
+    write_report(s, scale_name, scale, m, done, rows, refs,
+                 Path(os.path.relpath(fig, s.report.parent)).as_posix())
+    print(f"wrote {s.report}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)
