@@ -109,6 +109,7 @@ class Approach:
     min_distance: float
     mean_distance_second_half: float
     path: np.ndarray
+    backwards: float = math.nan  # share of steps driving backwards
 
 
 def _lamp_distance(result: RolloutResult) -> np.ndarray:
@@ -142,7 +143,7 @@ def lamp_approach(genome: Genome, spec: TaskSpec, starts: int = 20, seed: int = 
         out.append(Approach(s, bool(len(hit)), first,
                             front_lamp(tuple(r.trace["pose"][0]), r.trace["lamps"][0]),
                             float(nearest.min()), float(nearest[half:].mean()),
-                            r.trace["pose"]))
+                            r.trace["pose"], backwards_share(r.trace["motors"])))
     return out
 
 

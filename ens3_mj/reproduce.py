@@ -13,6 +13,7 @@ import json
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,21 @@ import numpy as np
 import yaml
 
 from .analysis import (
+    REFERENCE_NAMES,
     ablate,
-    coverage,
+    bistable_elements,
+    circling_optimum,
+    coverage_at,
+    drive_through,
+    element_history,
+    exploration,
+    ideal_sweep,
     lamp_approach,
     light_profile,
-    self_excitatory,
+    nearest_reference,
+    reference,
+    sweep_step,
+    transfer_starts,
     turning_radius,
     without_lamps,
 )
@@ -130,41 +141,85 @@ def fmt(x: Any, nd: int = 2) -> str:
 
 # -- the claims ------------------------------------------------------------------------------
 
-def claim_1(runs: list[Path], s: Settings) -> dict[str, Any]:
-    """Obstacle avoidance by generation 35: fast, no collision, coverage >= 70 %."""
+HORIZONS = (5000, 20000)  # claim 1: coverage after this many steps
+QUICK_HORIZONS = (600, 2000)
+#: Steps at which the coverage curves of Fig. 6 are read.
+CURVE_POINTS = 40
+
+
+def _explore_row(name: str, ex: list, f1: dict[str, float] | None = None) -> dict[str, Any]:
+    row = {"run": name, **(f1 or {})}
+    row.update({"starts": len(ex), "collisions": sum(e.collided for e in ex),
+                "F1_fresh": median([e.f1 for e in ex]),
+                "coverage_short": median([e.coverage[0] for e in ex]),
+                "coverage_long": median([e.coverage[1] for e in ex]),
+                "wall_distance_m": median([e.clearance for e in ex]),
+                "backwards": median([e.backwards for e in ex])})
+    return row
+
+
+def _curve(ex: list, arena: dict, steps: np.ndarray) -> list[float]:
+    return [median(list(c)) for c in zip(*[coverage_at(e.path, arena, steps.tolist())
+                                           for e in ex], strict=True)]
+
+
+def claim_1(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
+    """Obstacle avoidance by generation 35: fast, no collision, nearly all of the space."""
     spec = spec_steps("obstacle", s.steps("obstacle"))
-    rows = []
-    for run in runs:
+    horizons = QUICK_HORIZONS if s.quick else HORIZONS
+    n = s.starts(10)
+    grid = np.linspace(0, horizons[1], CURVE_POINTS).astype(int)
+    refs, rows, curves = {}, [], {}
+    for name in REFERENCE_NAMES:
+        ex = exploration(reference(name), spec, n, horizons)
+        rows.append(_explore_row(f"reference: {name}", ex))
+        refs[name] = (rows[-1]["coverage_long"], rows[-1]["wall_distance_m"])
+        curves[name] = _curve(ex, spec.arena, grid)
+    for run in runs["obstacle"]:
         h = read_history(run)
-        g35, genome35 = gen_genome(run, 35)
-        glast, genome_last = gen_genome(run, 10**9)
-        res = evaluate_starts(genome_last, spec, s.starts(5))
-        res35 = evaluate_starts(genome35, spec, s.starts(5))
-        rows.append({
-            "run": run.name,
-            "best_F1_gen35": float(h["best_task_fitness"][g35]),
-            "best_F1_last": float(h["best_task_fitness"][glast]),
-            "F1_max": 2 * run_steps(run),
-            "last_generation": glast,
-            "collisions_gen35": sum(r.collided for r in res35),
-            "coverage_gen35": median([coverage(r.trace["pose"], spec.arena) for r in res35]),
-            "collisions_last": sum(r.collided for r in res), "starts": len(res),
-            "mean_F1_last": float(np.mean([r.fitness for r in res])),
-            "coverage_last": median([coverage(r.trace["pose"], spec.arena) for r in res]),
-        })
-    passed = all(median([r[f"collisions_{g}"] for r in rows]) == 0
-                 and median([r[f"coverage_{g}"] for r in rows]) >= 0.70
-                 for g in ("gen35", "last"))
-    return {"rows": rows, "passed": passed,
-            "metric": "best F1 (from history.csv, of F1_max) at generation 35 and the last; the "
-                      f"bests of both re-run from {s.starts(5)} starts of {spec.steps} steps: "
-                      "collisions and median coverage of the free 5 cm cells. Holds when, for "
-                      "generation 35 and the last alike, the median over seeds has no collision "
-                      "and covers >= 70 %"}
+        for label, want in (("gen35", 35), ("last", 10**9)):
+            g, genome = gen_genome(run, want)
+            ex = exploration(genome, spec, n, horizons)
+            row = _explore_row(f"{run.name} gen {g}", ex,
+                               {"best_F1": float(h["best_task_fitness"][g]),
+                                "F1_max": 2 * run_steps(run)})
+            row["resembles"] = nearest_reference(row["coverage_long"], row["wall_distance_m"],
+                                                 refs)
+            row["which"] = label
+            rows.append(row)
+            if label == "last":
+                curves[run.name] = _curve(ex, spec.arena, grid)
+    steps, cov = ideal_sweep(spec.arena, sweep_step(spec))
+    curves["ideal sweep"] = [float(np.interp(t, steps, cov)) for t in grid]
+    ceiling = [float(np.interp(t, steps, cov)) for t in horizons]
+    ok_starts = 0.9 * n
+    passed = all(median([r["coverage_long"] for r in rows if r.get("which") == w]) >= 0.80
+                 and median([n - r["collisions"] for r in rows if r.get("which") == w])
+                 >= ok_starts for w in ("gen35", "last"))
+    bests = [r["resembles"] for r in rows if r.get("which") == "last"]
+    return {"rows": rows, "passed": passed, "curve_steps": grid.tolist(), "curves": curves,
+            "metric": f"best F1 (history.csv) at generation 35 and the last; the bests of both "
+                      f"and the two hand-built reference controllers (ens3_mj/references) re-run "
+                      f"from {n} fresh starts: F1 of the task's {spec.steps}-step episode "
+                      f"(F1_fresh, median), and one episode of {horizons[1]} steps that runs on "
+                      f"after a contact: collisions (starts with one), median coverage of the "
+                      f"free 5 cm cells at {horizons[0]} and {horizons[1]} steps, mean distance "
+                      "to the nearest wall or obstacle, share of steps driving backwards. Holds "
+                      f"when, for generation 35 and the last alike, the median over seeds covers "
+                      f">= 80 % at {horizons[1]} steps with no collision in >= 9 of 10 starts. "
+                      "`resembles`: the nearest reference in (coverage at the long horizon, wall "
+                      "distance / 10 cm); the last bests resemble "
+                      + ", ".join(f"{k} ({bests.count(k)} of {len(bests)})"
+                                  for k in REFERENCE_NAMES if k in bests)
+                      + f". Ceiling (a near-ideal sweep with the true map, "
+                      f"analysis.ideal_sweep): {ceiling[0]:.2f} at {horizons[0]} steps, "
+                      f"{ceiling[1]:.2f} at {horizons[1]}; 70 % after "
+                      f"{steps[np.searchsorted(cov, 0.7)]:.0f} steps (Fig. 6)"}
 
 
-def claim_2(runs: list[Path], s: Settings) -> dict[str, Any]:
+def claim_2(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     """Raised deletion probabilities shrink the networks while performance stays."""
+    runs = runs_["obstacle"]
     spec = spec_steps("obstacle", s.steps("obstacle"))
     # the deletion probabilities rise at generation 50: compare its last generation before
     # (49: every earlier network was bred with the low ones) with generation 150
@@ -187,8 +242,9 @@ def claim_2(runs: list[Path], s: Settings) -> dict[str, Any]:
                       f"re-evaluated on the same {s.starts(5)} starts (ratio >= 0.95)"}
 
 
-def claim_3(runs: list[Path], s: Settings) -> dict[str, Any]:
+def claim_3(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     """Generalisation to the unseen obstacle layout."""
+    runs = runs_["obstacle"]
     spec = spec_steps("obstacle_test", s.steps("obstacle"))
     rows = []
     for run in runs:
@@ -204,8 +260,9 @@ def _light_best(run: Path, s: Settings) -> tuple[int, Genome]:
     return gen_genome(run, s.scale["light"]["generations"] - 1)
 
 
-def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
+def claim_4(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     """Light seeking: reach and stay (one lamp), closest front lamp (two), follow (moving)."""
+    runs = runs_["light"]
     steps = s.steps("light")
     rows = []
     for run in runs:
@@ -224,9 +281,13 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
             "two_lamps_starts_with_one_in_front": len(front),
             "moving_mean_dist_2nd_half_m": float(np.mean([a.mean_distance_second_half
                                                           for a in mov])),
+            "backwards_share": median([a.backwards for a in one]),
         })
     ring = np.round(np.arange(0.03, 0.301, 0.005), 3)
     brightest = float(ring[int(np.argmax(light_profile(spec_steps("light", steps), ring)))])
+    optimum, _ = circling_optimum(spec_steps("light", steps), ring)
+    for r in rows:
+        r["F2_optimal_circle_m"] = optimum
     passed = (median([r["reach_fraction"] for r in rows]) >= 0.9
               and median([r["mean_dist_2nd_half_m"] for r in rows]) < 0.15
               and median([r["two_lamps_front_fraction"] for r in rows]) >= 0.9
@@ -238,12 +299,17 @@ def claim_4(runs: list[Path], s: Settings) -> dict[str, Any]:
                       "heading, the share that reaches the closest such lamp first (a start "
                       "that reaches none counts against; >= 90 %); moving lamp: mean distance "
                       "over the second half (< 20 cm); medians over seeds; every part must "
-                      "hold. For reference: a robot facing the lamp reads the most light (F2's "
-                      f"light term is largest) with its centre {brightest * 100:.1f} cm from it"}
+                      "hold. backwards_share: median share of steps driving backwards (one lamp). "
+                      "For reference: a robot facing the lamp reads the most light (F2's light "
+                      f"term is largest) with its centre {brightest * 100:.1f} cm from it, and F2 "
+                      "pays the most per step to a robot circling the lamp at full speed with a "
+                      f"radius of {optimum * 100:.1f} cm (analysis.circling_optimum; "
+                      "F2_optimal_circle_m beside the measured mean_dist_2nd_half_m)"}
 
 
-def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
+def claim_5(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     """No light: wide curve; ablated proximity synapses: turn on the spot, still seek light."""
+    runs = runs_["light"]
     steps = min(s.steps("light"), 2000)
     dark = without_lamps(spec_steps("light", steps))
     rows = []
@@ -268,57 +334,102 @@ def claim_5(runs: list[Path], s: Settings) -> dict[str, Any]:
                       "%); medians over seeds"}
 
 
-def claim_6(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, Any]:
+def claim_6(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
+    """Small networks; bistable elements (hysteresis), in every generation and the population."""
     rows = []
-    bests = [gen_genome(run, 10 if s.quick else 150) for run in obstacle]
-    bests += [_light_best(run, s) for run in light]
-    for run, (g, genome) in zip(obstacle + light, bests, strict=True):
-        hyst = [x for x in self_excitatory(genome) if x.neuron in genome.hidden]
-        rows.append({"run": run.name, "generation": g, "hidden": genome.n_hidden,
-                     "synapses": genome.n_synapses,
-                     "self_excitatory_hidden": len(hyst),
-                     "with_hysteresis": sum(x.bistable is not None for x in hyst)})
-    with_h = {t: sum(r["with_hysteresis"] > 0 for r in rows if r["run"].startswith(t))
-              for t in ("obstacle", "light")}
+    for task in ("obstacle", "light"):
+        for run in runs[task]:
+            g, genome = (gen_genome(run, 10 if s.quick else 150) if task == "obstacle"
+                         else _light_best(run, s))
+            els = bistable_elements(genome)
+            hist = element_history(run)
+            spec = spec_steps(task, s.steps(task))
+            trace = Rollout(spec).run(genome, 1000, trace=True).trace
+            drives = drive_through(genome, spec, trace, els)
+            rows.append({"run": run.name, "generation": g, "hidden": genome.n_hidden,
+                         "synapses": genome.n_synapses,
+                         "self_loops": sum(e.length == 1 for e in els),
+                         "loops_2": sum(e.length == 2 for e in els),
+                         "loops_3": sum(e.length == 3 for e in els),
+                         "driven_through": sum(d.driven for d in drives),
+                         "gens_with_bistable": f"{hist['generations_with']}/"
+                                               f"{len(hist['generations'])}",
+                         "longest_persistence_gens": hist["longest_persistence"],
+                         "population_share": hist["population_share"]})
+    with_b = {t: sum(r["self_loops"] + r["loops_2"] + r["loops_3"] > 0
+                     for r in rows if r["run"].startswith(t)) for t in ("obstacle", "light")}
     return {"rows": rows, "passed": None,
-            "metric": "sizes of the reported bests; hidden neurons with a positive self-loop "
-                      "and how many have a bistable (hysteresis) input interval (w > 1; "
-                      "structural: whether a run drives the neuron through the interval is not "
-                      f"checked). Runs with hysteresis: obstacle {with_h['obstacle']} of "
-                      f"{len(obstacle)}, light {with_h['light']} of {len(light)}"}
+            "metric": "sizes of the reported bests; their bistable elements "
+                      "(analysis.bistable_elements: positive feedback loops of 1-3 non-input "
+                      "neurons, outputs included, with loop gain > 1: self-loops w > 1, "
+                      "two- and three-neuron loops), and how many of them one rollout from a "
+                      "fresh start drives through their hysteresis interval (net input below the "
+                      "lower and above the upper switching threshold); over the whole run: "
+                      "generations whose best holds one, the longest time one element (the same "
+                      "neurons) stays in the best without a break, and the share of the last "
+                      "population holding one (checkpoint.json). Reported bests with a bistable "
+                      f"element: obstacle {with_b['obstacle']} of {len(runs['obstacle'])}, light "
+                      f"{with_b['light']} of {len(runs['light'])}"}
 
 
-def claim_7(obstacle: list[Path], light: list[Path], s: Settings) -> dict[str, Any]:
-    from .transfer.__main__ import cmd_check
-
+def claim_7(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
+    """Transfer to the (virtual) robot, from many starts."""
     rows = []
-    duration = "8" if s.quick else "30"
-    for task, runs in (("light", light), ("obstacle", obstacle)):
-        for run in runs:
-            if task == "light":
-                g, _ = _light_best(run, s)
-            else:
-                g, _ = gen_genome(run, 10**9)
-            rep = cmd_check({"genome": str(RunDir(run).genome_file(g)), "task": task,
-                             "port": "virtual", "seed": "7", "duration": duration,
-                             "baud": "38400"})
-            rows.append({"run": run.name, "sim_fitness": rep["sim"]["fitness"],
-                         "sim_fitness_contact_rule": rep["sim"]["fitness_contact_rule"],
-                         "sim_saturated_steps": rep["sim"]["saturated_front_steps"],
-                         "robot_fitness": rep["robot"]["fitness"],
-                         "robot_saturated_steps": rep["robot"]["saturated_front_steps"],
-                         "fitness_ratio": rep["fitness_ratio"],
-                         "path_divergence_mean_m": rep["path_divergence_m"]["mean"],
-                         "overruns": rep["robot"]["overruns"]})
-    passed = all(median([r["fitness_ratio"] for r in rows if r["run"].startswith(t)]) >= 0.9
+    duration = 3.0 if s.quick else 30.0
+    n = s.starts(10)
+    twin = "default"
+    for task in ("light", "obstacle"):
+        for run in runs[task]:
+            g, _ = _light_best(run, s) if task == "light" else gen_genome(run, 10**9)
+            t = transfer_starts(RunDir(run).genome_file(g), task, range(7, 7 + n), duration)
+            twin = t.twin
+            lo, hi = t.spread
+            rep = t.reports
+            rows.append({"run": run.name, "starts": n, "ratio_median": t.median,
+                         "ratio_p10": lo, "ratio_p90": hi,
+                         "sim_fitness_median": median([r["sim"]["fitness"] for r in rep]),
+                         "robot_fitness_median": median([r["robot"]["fitness"] for r in rep]),
+                         "sim_saturated_starts": sum(r["sim"]["saturated_front_steps"] > 0
+                                                     for r in rep),
+                         "robot_saturated_starts": sum(r["robot"]["saturated_front_steps"] > 0
+                                                       for r in rep),
+                         "path_divergence_median_m": median(
+                             [r["path_divergence_m"]["mean"] for r in rep]),
+                         "overruns": sum(r["robot"]["overruns"] for r in rep)})
+    passed = all(median([r["ratio_median"] for r in rows if r["run"].startswith(t)]) >= 0.9
                  for t in ("light", "obstacle"))
     return {"rows": rows, "passed": passed,
-            "metric": f"fitness on the virtual Khepera over the serial protocol at 38400 baud "
-                      f"/ simulated fitness, {duration} s from one matching start, both scored "
-                      "from the readings as a robot must be (F1 ends at the first saturated "
-                      "front reading; the contact rule of evolution is shown beside); the median "
-                      "over seeds must be >= 0.9 for the light seekers and the obstacle "
-                      "avoiders each"}
+            "metric": f"fitness on the virtual Khepera ({twin} robot model) over the serial "
+                      f"protocol at 38400 baud / simulated fitness, {duration:.0f} s from each of "
+                      f"{n} matching starts per genome (median and 10th-90th percentile of the "
+                      "ratio), both scored from the readings as a robot must be (F1 ends at the "
+                      "first saturated front reading); the median over seeds of the per-genome "
+                      "medians must be >= 0.9 for the light seekers and the obstacle avoiders "
+                      "each"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One claim of the paper: what it says, which experiments' runs it needs, how to measure
+    it (runs by experiment, settings) -> {rows, passed, metric, ...}."""
+
+    number: int
+    title: str
+    needs: tuple[str, ...]
+    measure: Callable[[dict[str, list[Path]], Settings], dict[str, Any]]
+
+
+CLAIMS: dict[int, Claim] = {c.number: c for c in (
+    Claim(1, "Obstacle avoidance by generation 35 (section 3.1)", ("obstacle",), claim_1),
+    Claim(2, "Raised deletion probabilities shrink the networks (section 3.1)", ("obstacle",),
+          claim_2),
+    Claim(3, "Generalisation to an unseen obstacle layout", ("obstacle",), claim_3),
+    Claim(4, "Light seeking (section 4.2, Fig. 5)", ("light",), claim_4),
+    Claim(5, "No light: wide curve; ablated proximity synapses: turning on the spot",
+          ("light",), claim_5),
+    Claim(6, "Evolved networks are small; hysteresis", ("obstacle", "light"), claim_6),
+    Claim(7, "Transfer to the (virtual) robot", ("obstacle", "light"), claim_7),
+)}
 
 
 # -- report ----------------------------------------------------------------------------------
@@ -330,6 +441,25 @@ def table(rows: list[dict[str, Any]]) -> str:
     out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     out += ["| " + " | ".join(fmt(r.get(k)) for k in keys) + " |" for r in rows]
     return "\n".join(out)
+
+
+def fig_coverage(result: dict[str, Any], path: Path) -> None:
+    """Fig. 6: coverage over steps (median over fresh starts) of the last bests, the
+    references and the near-ideal sweep."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    x = result["curve_steps"]
+    for name, ys in result["curves"].items():
+        style = {"ideal sweep": dict(color="black", ls="--", lw=2)}.get(
+            name, dict(lw=2, ls=":") if name in REFERENCE_NAMES else dict(lw=1))
+        ax.plot(x, ys, label=name, **style)
+    ax.axhline(0.8, color="grey", lw=0.8)
+    ax.set(xlabel="control steps", ylabel="coverage of the free 5 cm cells", ylim=(0, 1.02),
+           title="Fig. 6: coverage from fresh starts (claim 1)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 def figures(obstacle: list[Path], light: list[Path], s: Settings) -> list[str]:
@@ -360,15 +490,15 @@ def figures(obstacle: list[Path], light: list[Path], s: Settings) -> list[str]:
     return made
 
 
+def coverage_figure(results: dict[int, dict], s: Settings) -> list[str]:
+    if "curves" not in results.get(1, {}):
+        return []
+    fig_coverage(results[1], s.docs / "fig6.png")
+    return ["fig6.png"]
+
+
 def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float],
                  made: list[str]) -> None:
-    titles = {1: "Obstacle avoidance by generation 35 (section 3.1)",
-              2: "Raised deletion probabilities shrink the networks (section 3.1)",
-              3: "Generalisation to an unseen obstacle layout",
-              4: "Light seeking (section 4.2, Fig. 5)",
-              5: "No light: wide curve; ablated proximity synapses: turning on the spot",
-              6: "Evolved networks are small; hysteresis",
-              7: "Transfer to the (virtual) robot"}
     lines = ["# Reproduction report" + (" (QUICK pipeline check, not a result)" if s.quick
                                           else ""), "",
              f"Generated by `python -m ens3_mj.reproduce` on {time.strftime('%Y-%m-%d')} from "
@@ -387,7 +517,7 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
         if c not in s.claims:
             r = {**r, "metric": r["metric"] + " (measured by an earlier call)"}
         verdict = {True: "**holds**", False: "**does not hold**", None: "measured"}[r["passed"]]
-        lines += [f"## Claim {c}: {titles[c]} — {verdict}", "", f"Metric: {r['metric']}.", "",
+        lines += [f"## Claim {c}: {CLAIMS[c].title} — {verdict}", "", f"Metric: {r['metric']}.", "",
                   table(r["rows"]), ""]
     lines += ["## Figures", ""] + [f"![{m}]({s.docs.as_posix()}/{m})" for m in made]
     notes = s.docs / "discussion.md"  # hand-written reading of the numbers, kept across reruns
@@ -431,7 +561,7 @@ def parse(argv: list[str]) -> Settings:
     if s.quick and "report" not in " ".join(argv):
         s.report = Path("REPRODUCTION-quick.md")
         s.docs = Path("runs/repro-quick/docs") if "docs" not in " ".join(argv) else s.docs
-    bad = [c for c in s.claims if c not in range(1, 8)]
+    bad = [c for c in s.claims if c not in CLAIMS]
     if bad or s.seeds < 1:
         raise UserError(f"claims must be among 1..7 and seeds >= 1 (got {s.claims}, {s.seeds})")
     return s
@@ -443,24 +573,19 @@ def main(argv: list[str]) -> int:
         return 0
     s = parse(argv)
     timings: dict[str, float] = {}
-    obstacle, light = [], []
-    need_obstacle = any(c in s.claims for c in (1, 2, 3, 6, 7))
-    need_light = any(c in s.claims for c in (4, 5, 6, 7))
+    runs: dict[str, list[Path]] = {"obstacle": [], "light": []}
+    needed = {t for c in s.claims for t in CLAIMS[c].needs}
     for seed in range(s.seeds):
-        if need_obstacle:
-            run, t = ensure_run("obstacle", seed, s)
-            obstacle.append(run)
-            timings[f"obstacle seed {seed}"] = t
-        if need_light:
-            run, t = ensure_run("light", seed, s)
-            light.append(run)
-            timings[f"light seed {seed}"] = t
+        for task in ("obstacle", "light"):
+            if task in needed:
+                run, t = ensure_run(task, seed, s)
+                runs[task].append(run)
+                timings[f"{task} seed {seed}"] = t
     results: dict[int, dict] = {}
     cached = s.docs / "results.json"
     names = {t: [run_dir(s, t, k).as_posix() for k in range(s.seeds)]
              for t in ("obstacle", "light")}
-    used = {c: names["obstacle"] if c <= 3 else names["light"] if c <= 5
-            else names["obstacle"] + names["light"] for c in range(1, 8)}
+    used = {c: [p for t in claim.needs for p in names[t]] for c, claim in CLAIMS.items()}
     if cached.is_file():  # claims measured by an earlier call on the same runs are kept
         try:
             earlier = json.loads(cached.read_text())
@@ -468,22 +593,20 @@ def main(argv: list[str]) -> int:
             raise UserError(f"{cached} is not valid JSON; delete it and measure every claim "
                             "again (claims=1,2,3,4,5,6,7)") from None
         for k, v in earlier.items():
-            if v.get("runs") == used[int(k)]:
+            if int(k) in CLAIMS and v.get("runs") == used[int(k)]:
                 results[int(k)] = v
             elif int(k) not in s.claims:
                 print(f"claim {k}: measured on other runs earlier; left out (add it to claims=)",
                       file=sys.stderr)
-    funcs = {1: lambda: claim_1(obstacle, s), 2: lambda: claim_2(obstacle, s),
-             3: lambda: claim_3(obstacle, s), 4: lambda: claim_4(light, s),
-             5: lambda: claim_5(light, s), 6: lambda: claim_6(obstacle, light, s),
-             7: lambda: claim_7(obstacle, light, s)}
     for c in s.claims:
         t0 = time.perf_counter()
-        results[c] = {**funcs[c](), "runs": used[c]}
+        results[c] = {**CLAIMS[c].measure(runs, s), "runs": used[c]}
         print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr)
     s.docs.mkdir(parents=True, exist_ok=True)
-    made = figures(obstacle, light, s) if obstacle and light else []
+    made = figures(runs["obstacle"], runs["light"], s) if runs["obstacle"] and runs["light"] \
+        else []
+    made += coverage_figure(results, s)
     if not made:
         made = sorted(p.name for p in s.docs.glob("fig*.png"))
     write_report(s, results, timings, made)

@@ -23,22 +23,30 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
         assert f"## Claim {c}:" in text
     assert text.rstrip().endswith("hand-written notes")  # the discussion survives a rerun
     assert "obstacle seed 0:" in text and "light seed 0:" in text  # evolution wall times
-    for fig in ("fig1_obstacle", "fig1_light", "fig2", "fig3", "fig4", "fig5"):
+    for fig in ("fig1_obstacle", "fig1_light", "fig2", "fig3", "fig4", "fig5", "fig6"):
         assert (docs / f"{fig}.png").stat().st_size > 5000
     results = json.loads((docs / "results.json").read_text())
     with open(runs / "obstacle-seed0" / "history.csv") as f:
         hist = list(csv.DictReader(f))
     assert len(hist) == 12
-    row = results["1"]["rows"][0]
-    assert row["best_F1_last"] == float(hist[-1]["best_task_fitness"])
-    assert 0.0 <= row["coverage_last"] <= 1.0
-    assert row["starts"] == 2
+    rows = results["1"]["rows"]
+    assert [r["run"] for r in rows[:2]] == ["reference: braitenberg_explorer",
+                                            "reference: wall_follower"]
+    (row,) = [r for r in rows if r.get("which") == "last"]
+    assert row["best_F1"] == float(hist[-1]["best_task_fitness"])
+    assert 0.0 <= row["coverage_short"] <= row["coverage_long"] <= 1.0
+    assert row["starts"] == 2 and row["resembles"] in ("braitenberg_explorer", "wall_follower")
+    assert "ideal sweep" in results["1"]["curves"] and "resemble" in results["1"]["metric"]
+    claim6 = results["6"]["rows"]
+    assert all(r["gens_with_bistable"].endswith(("/12", "/8")) for r in claim6)
     light = results["4"]["rows"][0]
     assert 0.0 <= light["reach_fraction"] <= 1.0 and light["generation"] == 7
+    assert 0.0 <= light["backwards_share"] <= 1.0 and 0.03 <= light["F2_optimal_circle_m"] <= 0.3
     assert results["1"]["runs"] == [(runs / "obstacle-seed0").as_posix()]
     transfer = results["7"]["rows"]
     assert [r["run"] for r in transfer] == ["light-seed0", "obstacle-seed0"]
-    assert all(r["robot_fitness"] >= 0 for r in transfer)
+    assert all(r["starts"] == 2 and r["ratio_p10"] <= r["ratio_median"] <= r["ratio_p90"]
+               for r in transfer)
     # a second call reuses the finished runs (no evolution) and keeps earlier claims
     before = (runs / "obstacle-seed0" / "history.csv").stat().st_mtime_ns
     assert main([*args, "claims=6"]) == 0
