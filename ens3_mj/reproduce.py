@@ -134,6 +134,8 @@ def median(xs: list[float]) -> float:
 
 
 def fmt(x: Any, nd: int = 2) -> str:
+    if x is None:
+        return ""
     if isinstance(x, float):
         return f"{x:.{nd}f}"
     return str(x)
@@ -148,7 +150,7 @@ CURVE_POINTS = 40
 
 
 def _explore_row(name: str, ex: list, f1: dict[str, float] | None = None) -> dict[str, Any]:
-    row = {"run": name, **(f1 or {})}
+    row = {"run": name, "best_F1": None, "F1_max": None, **(f1 or {})}
     row.update({"starts": len(ex), "collisions": sum(e.collided for e in ex),
                 "F1_fresh": median([e.f1 for e in ex]),
                 "coverage_short": median([e.coverage[0] for e in ex]),
@@ -185,7 +187,7 @@ def claim_1(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
                                 "F1_max": 2 * run_steps(run)})
             row["resembles"] = nearest_reference(row["coverage_long"], row["wall_distance_m"],
                                                  refs)
-            row["which"] = label
+            row["which"] = label  # which best: generation 35 or the last
             rows.append(row)
             if label == "last":
                 curves[run.name] = _curve(ex, spec.arena, grid)
@@ -437,7 +439,7 @@ CLAIMS: dict[int, Claim] = {c.number: c for c in (
 def table(rows: list[dict[str, Any]]) -> str:
     if not rows:
         return ""
-    keys = list(rows[0])
+    keys = list(dict.fromkeys(k for r in rows for k in r))  # every row's columns, in order
     out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     out += ["| " + " | ".join(fmt(r.get(k)) for k in keys) + " |" for r in rows]
     return "\n".join(out)

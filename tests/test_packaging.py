@@ -17,12 +17,17 @@ def test_wheel_carries_models_and_tasks(tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     assert (site / "ens3_mj/_data/models/khepera.xml").is_file()
+    assert (site / "ens3_mj/references/wall_follower.json").is_file()
+    assert (site / "ens3_mj/_data/tasks/_study.yaml").is_file()
     prefix = str(site)
     code = ("import ens3_mj, ens3_mj.paths as p; "
             f"assert str(p.model_path()).startswith({prefix!r}); "
-            "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation))")
+            "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation)); "
+            "from ens3_mj.analysis import reference; "
+            "print(reference('braitenberg_explorer').n_hidden)")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, env={"PYTHONPATH": str(site), "MUJOCO_GL": "disable",
                                        "PATH": "/usr/bin:/bin"}, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "['light', 'proximity']" in r.stdout
+    assert r.stdout.split()[-1] == "1"  # the reference controller loads from the wheel
