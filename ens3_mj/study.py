@@ -335,9 +335,12 @@ def references(cell: str, plan: Plan, m: dict[str, Any], s: Settings) -> dict[st
 
     f = s.runs / cell / "references.json"
     if f.is_file():
-        old = json.loads(f.read_text())
-        if old.get("measure") == m:
-            return old["references"]
+        try:
+            old = json.loads(f.read_text())
+            if old.get("measure") == m:
+                return old["references"]
+        except (json.JSONDecodeError, KeyError, AttributeError):
+            pass  # measured again below
     spec = TaskSpec.from_config(_config_of(plan))
     out = {}
     for name in REFERENCE_NAMES:

@@ -112,3 +112,18 @@ def test_bootstrap_median_interval():
     med, lo, hi = bootstrap_median([1.0, 2.0, 3.0, 10.0, 11.0])
     assert med == 3.0 and 1.0 <= lo <= med <= hi <= 11.0 and lo < hi
     assert bootstrap_median([1.0, 2.0, 3.0]) == bootstrap_median([1.0, 2.0, 3.0])  # fixed seed
+
+
+def test_the_cluttered_arena_is_a_task_with_many_small_bricks():
+    import numpy as np
+
+    from ens3_mj.analysis import exploration, free_cells, reference
+    from ens3_mj.config import load_spec
+
+    spec = load_spec("obstacle_cluttered", ["steps=300"])
+    bricks = spec.arena["obstacles"]
+    assert len(bricks) == 18 and all(b["size"] == [0.03, 0.015] for b in bricks)
+    assert 200 < len(free_cells(spec.arena)) < 0.85 * len(free_cells({"size": 1.0}))
+    ex = exploration(reference("braitenberg_explorer"), spec, starts=3, horizons=(300, 900))
+    assert all(e.coverage[1] > e.coverage[0] > 0 for e in ex)
+    assert float(np.median([e.clearance for e in ex])) < 0.1
