@@ -159,6 +159,7 @@ def fig_study(rows: dict[str, dict[int, dict]], metrics: list[tuple[str, str]],
                         color="C0", capsize=3)
         ax.set_title(head, fontsize=9)
         ax.set_xticks(range(len(cells)))
+        ax.set_xlim(-0.5, len(cells) - 0.5)
         ax.set_xticklabels(cells, rotation=60, ha="right", fontsize=7)
     for ax in axes.ravel()[len(shown):]:
         ax.axis("off")
