@@ -6,6 +6,7 @@ config of a run; `TaskSpec` is the part that defines the experiment (arena, robo
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -62,6 +63,8 @@ class RobotSpec:
     quantize_speed: bool = True
     noise: dict[str, float] = field(default_factory=lambda: {
         "proximity": 0.10, "proximity_floor": 10.0, "light": 0.05})
+    ir_model: str = "measured"  # IR proximity model, see ens3_mj.sensors (IR_MODELS)
+    ir: dict[str, float] = field(default_factory=dict)  # ir_model=measured parameters
 
 
 @dataclass(frozen=True)
@@ -132,10 +135,40 @@ class TaskSpec:
                             f"of robot.physics_timestep={r.physics_timestep}")
         if not 0 < r.max_speed <= 127:
             raise UserError(f"robot.max_speed={r.max_speed} must be in (0, 127] speed units")
+        _validate_ir(r)
         if self.experiment == "light":
             missing = {"alpha", "beta", "gamma"} - set(self.fitness)
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+
+
+def _finite_nonneg(key: str, value: Any) -> None:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise UserError(f"{key}={value!r} must be a finite number >= 0")
+
+
+def _validate_ir(r: RobotSpec) -> None:
+    """robot.ir_model, robot.ir.* and the proximity noise levels (one line each, exit 2)."""
+    from .sensors import IR_MODELS, MEASURED_IR_DEFAULTS
+
+    if r.ir_model not in IR_MODELS:
+        raise UserError(f"robot.ir_model={r.ir_model!r} unknown; use one of "
+                        f"{', '.join(IR_MODELS)}")
+    if not isinstance(r.ir, dict):
+        raise UserError(f"robot.ir={r.ir!r} must be a mapping of "
+                        f"{', '.join(MEASURED_IR_DEFAULTS)}")
+    for key, value in r.ir.items():
+        if key not in MEASURED_IR_DEFAULTS:
+            raise UserError(f"robot.ir.{key} unknown; known keys: "
+                            f"{', '.join(MEASURED_IR_DEFAULTS)}")
+        _finite_nonneg(f"robot.ir.{key}", value)
+    for key in ("proximity", "proximity_floor"):
+        if key in (r.noise or {}):
+            _finite_nonneg(f"robot.noise.{key}", r.noise[key])
 
 
 def load_spec(task: str | TaskSpec, overrides: list[str] | None = None) -> TaskSpec:

@@ -29,14 +29,18 @@ from .arenas import lamp_position, sample_start_pose
 from .config import TaskSpec
 from .sensors import (
     DataViews,
+    IrModel,
+    IrParams,
     NoiseLevels,
     SensorSuite,
     light_noise,
-    proximity_noise,
-    proximity_readings,
+    make_ir_model,
 )
 
 ROBOT = "khepera/"
+#: SeedSequence spawn key of the per-episode IR sensor draws (gains and floors): a child of
+#: the episode seed of its own, so adding it left the start pose and noise streams unchanged.
+IR_STREAM = 11
 
 
 def step_reward(light_task: bool, weights: tuple[float, float, float], motors: np.ndarray,
@@ -70,13 +74,15 @@ class EpisodeDraws:
     start_pose: tuple[float, float, float]
     prox_noise: np.ndarray | None
     light_noise: np.ndarray | None
+    #: the drawn robot's IR gains and floors per sensor (robot.ir_model; nominal if noise off)
+    ir_params: IrParams | None = None
 
 
 class Episode:
     """The experiment's per-step logic for one robot in one compiled model."""
 
     def __init__(self, spec: TaskSpec, model: mujoco.MjModel, noise: bool = True,
-                 light: bool | None = None) -> None:
+                 light: bool | None = None, ir: IrModel | None = None) -> None:
         self.spec = spec
         self.model = model
         self.noise = noise
@@ -88,6 +94,9 @@ class Episode:
         self.levels = NoiseLevels(float(nl.get("proximity", 0.1)),
                                   float(nl.get("proximity_floor", 10.0)),
                                   float(nl.get("light", 0.05)))
+        # the IR proximity model (`ir` overrides robot.ir_model: the virtual twin's lookup)
+        self.ir = ir or make_ir_model(spec.robot.ir_model, self.levels, spec.robot.ir)
+        self.ir_draws: IrParams = self.ir.nominal_params()
         self.substeps = spec.substeps
         self.dt = spec.robot.control_period
         self.max_speed = float(spec.robot.max_speed)
@@ -137,7 +146,25 @@ class Episode:
             prox = np.random.default_rng(prox_ss).uniform(-1.0, 1.0, (n, 2, 8))
             if self.sense_light:
                 light = np.random.default_rng(light_ss).uniform(-1.0, 1.0, (n, 8))
-        return EpisodeDraws((x, y, yaw), prox, light)
+        return EpisodeDraws((x, y, yaw), prox, light, self.draw_ir(seed))
+
+    def draw_ir(self, seed: int) -> IrParams:
+        """The IR gains and floors of episode `seed`'s robot (its own stream, IR_STREAM)."""
+        if not self.noise:
+            return self.ir.nominal_params()
+        ss = np.random.SeedSequence(seed, spawn_key=(IR_STREAM,))
+        return self.ir.draw_params(np.random.default_rng(ss))
+
+    def prox_tables(self, draws: EpisodeDraws) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per-step (gain, offset) of the proximity readings, (steps + 1, 8) each, or None."""
+        if draws.prox_noise is None:
+            return None
+        return self.ir.noise_tables(draws.ir_params, draws.prox_noise)
+
+    @property
+    def ir_params(self) -> dict[str, object]:
+        """The current episode's IR sensors: model, per-sensor gain and floor (for traces)."""
+        return {"model": self.ir.name, **self.ir_draws.as_dict()}
 
     def start(self, data: mujoco.MjData, pose: tuple[float, float, float]) -> None:
         """Put the robot at its start pose on freshly reset `data`, lamps at t = 0, forward."""
@@ -155,6 +182,8 @@ class Episode:
         draws = self.draws(seed)
         self._prox_noise = draws.prox_noise
         self._light_noise = draws.light_noise
+        self.ir_draws = draws.ir_params
+        self._prox_tables = self.prox_tables(draws)
         self.start_pose = draws.start_pose
         self.t = 0
         self.motors = np.zeros(2)
@@ -203,10 +232,10 @@ class Episode:
         v = self.views(data)
         self.sensors.read_rays(data)
         if self.noise:
-            gain, offset = proximity_noise(self._prox_noise[t], self.levels)
-            self.proximity = proximity_readings(v.rays[None], gain, offset)[0]
+            gain, offset = self._prox_tables
+            self.proximity = self.ir.readings(v.rays[None], gain[t][None], offset[t][None])[0]
         else:
-            self.proximity = proximity_readings(v.rays[None])[0]
+            self.proximity = self.ir.readings(v.rays[None])[0]
         if self.sense_light:
             gain = light_noise(self._light_noise[t], self.levels)[None] if self.noise else None
             self.light = self.sensors.light_batch([data], v.sites[None], v.xmat[None],

@@ -26,6 +26,7 @@ stepped from two threads at once (each process and each SimRobot has its own).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import multiprocessing as mp
@@ -47,12 +48,9 @@ from .episode import Episode, episode_seed, step_reward
 from .sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
-    N_RAYS,
     N_SENSORS,
     PROX_MAX,
     light_noise,
-    proximity_noise,
-    proximity_readings,
     scale_light,
     scale_proximity,
 )
@@ -247,7 +245,7 @@ class Lockstep:
             "_t": np.zeros(rows, dtype=np.int64),
             "_on": np.zeros(rows, dtype=np.int64),  # 1 while a slot runs an episode
             "_fitness": np.zeros(rows),
-            "_rays": np.zeros((rows, N_RAYS)),
+            "_rays": np.zeros((rows, self.episode.sensors.n_rays)),
         }
         arrays["_S"][:, 0] = 1.0
         if old is not None:
@@ -285,10 +283,8 @@ class Lockstep:
                     del self._tables[k]
             draws = self.episode.draws(episode_seed(seed))
             lv = self.episode.levels
-            if draws.prox_noise is not None:
-                gain, offset = proximity_noise(draws.prox_noise, lv)
-            else:
-                gain = offset = None
+            tables = self.episode.prox_tables(draws)  # the IR model's per-step gain, offset
+            gain, offset = tables if tables is not None else (None, None)
             lgain = light_noise(draws.light_noise, lv) if draws.light_noise is not None else None
             self._tables[seed] = (draws.start_pose, gain, offset, lgain)
         return self._tables[seed]
@@ -350,10 +346,11 @@ class Lockstep:
         mujoco.mj_resetData(self.model, d)
         ep.start(d, pose)
         ep.sensors.read_rays(d)
+        readings = ep.ir.readings
         if gain is not None:
-            self._prox[i] = proximity_readings(s.rays[None], gain[0], offset[0])[0]
+            self._prox[i] = readings(s.rays[None], gain[0][None], offset[0][None])[0]
         else:
-            self._prox[i] = proximity_readings(s.rays[None])[0]
+            self._prox[i] = readings(s.rays[None])[0]
         if self.sense_light:
             lg = lgain[0][None] if lgain is not None else None
             self._light[i] = ep.sensors.light_batch([d], s.sites[None], s.xmat[None],
@@ -481,9 +478,9 @@ class Lockstep:
         if one_seed:
             _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
             if gain is not None:
-                self._prox = proximity_readings(self._rays, gain[t], offset[t])
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
             else:
-                self._prox = proximity_readings(self._rays)
+                self._prox = ep.ir.readings(self._rays)
         else:  # mixed seeds (incremental feeding): per-slot gains
             self._prox = self._prox_mixed(act)
         if self.sense_light:
@@ -531,12 +528,13 @@ class Lockstep:
         self._width = max((self.slots[i].nn for i in self.active), default=1)
 
     def _prox_mixed(self, act: list[int]) -> np.ndarray:
-        out = proximity_readings(self._rays)
+        readings = self.episode.ir.readings
+        out = readings(self._rays)
         tl = self._t.tolist()
         for i in act:
             _, gain, offset, _ = self._tables[self.slots[i].job.seed]
             if gain is not None:
-                out[i] = proximity_readings(self._rays[i:i + 1], gain[tl[i]], offset[tl[i]])[0]
+                out[i] = readings(self._rays[i:i + 1], gain[tl[i]][None], offset[tl[i]][None])[0]
         return out
 
     def _sense_light(self, act: list[int], lgain: np.ndarray | None) -> None:
@@ -685,12 +683,9 @@ def _pool_worker(conn: Connection, spec_dict: dict, noise: bool, slots: int,
 
 def spec_to_config(spec: TaskSpec) -> dict:
     """A TaskSpec back to the plain config dict it was read from (for other processes)."""
-    r = spec.robot
     return {"task": spec.name, "experiment": spec.experiment, "inputs": list(spec.inputs),
             "steps": spec.steps, "terminate_on_collision": spec.terminate_on_collision,
-            "robot": {"control_period": r.control_period, "physics_timestep": r.physics_timestep,
-                      "max_speed": r.max_speed, "quantize_speed": r.quantize_speed,
-                      "noise": dict(r.noise)},
+            "robot": dataclasses.asdict(spec.robot),  # every robot key, new ones included
             "arena": spec.arena, "fitness": dict(spec.fitness)}
 
 

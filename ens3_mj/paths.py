@@ -1,4 +1,4 @@
-"""Locate the shipped data folders (models/, tasks/) for editable and wheel installs alike."""
+"""Locate the shipped data folders (models/, tasks/, data/) for editable and wheel installs."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ _PKG = Path(__file__).resolve().parent
 
 
 def data_dir(name: str) -> Path:
-    """Return `models` or `tasks`: inside the wheel (`ens3_mj/_data/`) or beside the package."""
+    """`models`, `tasks` or `data`: inside the wheel (`ens3_mj/_data/`) or beside the package."""
     for candidate in (_PKG / "_data" / name, _PKG.parent / name):
         if candidate.is_dir():
             return candidate

@@ -12,7 +12,8 @@ from .sensors import FAN_DEG, N_SENSORS, ray_name
 class Khepera(composer.Entity):
     """Body, wheels, sensor sites and wheel servos of one Khepera I."""
 
-    def _build(self, name: str = "khepera") -> None:  # type: ignore[override]
+    def _build(self, name: str = "khepera",  # type: ignore[override]
+               fan_deg: np.ndarray = FAN_DEG) -> None:
         self._mjcf_root = mjcf.from_path(str(model_path("khepera.xml")))
         self._mjcf_root.model = name
         # The standalone file carries a free joint and global options so that it loads and
@@ -21,10 +22,11 @@ class Khepera(composer.Entity):
         self._mjcf_root.find("joint", "root").remove()
         self._mjcf_root.option.timestep = None
         self._mjcf_root.option.integrator = None
-        self._add_proximity_rays()
+        self._add_proximity_rays(fan_deg)
 
-    def _add_proximity_rays(self) -> None:
-        """One rangefinder per fan ray of each IR sensor (PyMJCF has no <replicate>).
+    def _add_proximity_rays(self, fan_deg: np.ndarray) -> None:
+        """One rangefinder per ray of each IR sensor (PyMJCF has no <replicate>); the ray
+        angles about the optical axis depend on robot.ir_model (`sensors.ir_fan`).
 
         Each ray site sits at its sensor site with its +z axis along the ray (rangefinders
         cast along +z); group 4 keeps them out of the default view.
@@ -33,7 +35,7 @@ class Khepera(composer.Entity):
         for s in range(N_SENSORS):
             site = self._mjcf_root.find("site", f"ir{s}")
             heading = float(site.euler[2])
-            for k, phi in enumerate(FAN_DEG):
+            for k, phi in enumerate(fan_deg):
                 psi = np.radians(heading + phi)
                 name = ray_name("", s, k)
                 chassis.add("site", name=name, pos=site.pos, group=4, size=[0.0005],

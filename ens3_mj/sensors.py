@@ -112,9 +112,11 @@ class SensorSuite:
         self.centre = int(_name_ids(model, mujoco.mjtObj.mjOBJ_SITE, [f"{prefix}centre"])[0])
         self.body = int(_name_ids(model, mujoco.mjtObj.mjOBJ_BODY, [f"{prefix}khepera"])[0])
         self.lamps = _name_ids(model, mujoco.mjtObj.mjOBJ_BODY, list(lamp_bodies or []))
+        self.rays_per_sensor = k_rays = _count_rays(model, prefix)
         rays = _name_ids(model, mujoco.mjtObj.mjOBJ_SENSOR,
                          [ray_name(prefix, s, k) for s in range(N_SENSORS)
-                          for k in range(len(FAN_DEG))])
+                          for k in range(k_rays)])
+        self.n_rays = len(rays)
         adr = model.sensor_adr[rays]
         if not np.array_equal(adr, adr[0] + np.arange(len(rays))):
             raise ValueError("proximity rangefinders must be consecutive in sensordata")
@@ -179,7 +181,7 @@ class SensorSuite:
 
     def ray_distances(self, data: mujoco.MjData) -> np.ndarray:
         """(8, nray) hit distances in m from the last `read_rays`; PROX_RANGE when no hit."""
-        d = data.sensordata[self._ray_slice].reshape(N_SENSORS, len(FAN_DEG))
+        d = data.sensordata[self._ray_slice].reshape(N_SENSORS, self.rays_per_sensor)
         return np.where((d < 0.0) | (d > PROX_RANGE), PROX_RANGE, d)
 
     def proximity(self, data: mujoco.MjData, noise: np.ndarray | None = None,
@@ -232,6 +234,14 @@ class DataViews:
     sites: np.ndarray
     xmat: np.ndarray
     lamps: np.ndarray
+
+
+def _count_rays(model: mujoco.MjModel, prefix: str) -> int:
+    """Rangefinders per IR sensor in the model (5 for the fan, 9 for ir_model=ksim)."""
+    k = 0
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, ray_name(prefix, 0, k)) >= 0:
+        k += 1
+    return k
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
@@ -325,3 +335,269 @@ def scale_light(reading: np.ndarray) -> np.ndarray:
     """Network input for light: activity (500 - reading) / 450, in [0, 1] (1 = brightest)."""
     return np.clip((LIGHT_DARK - np.asarray(reading, dtype=float)) / (LIGHT_DARK - LIGHT_BRIGHT),
                    0.0, 1.0)
+
+
+# -- IR proximity models (robot.ir_model) -------------------------------------------------------
+#
+# Three models of the same 8 rangefinder-based sensors; each says which rays it casts (angles
+# about the optical axis), how far a ray counts (the numpy range clamp: rangefinder `cutoff`
+# stays unset, see the stack reference 1.2), the noise-free response of the rays, and how the
+# per-episode draws (`IrParams`: a gain and a floor per sensor) and the per-step uniform draws
+# become a reading. Every operation is elementwise over the batch (interp, products, maxima,
+# where), so the composer task (a batch of one) and the lockstep evaluator agree bit for bit.
+
+IR_MODELS = ("measured", "roadnarrows", "ksim")
+
+# ir_model=measured: the nominal response R(d) = A / (1 + d / D0) * exp(-d / LAM) (d in mm from
+# the sensor), fitted by `ens3_mj.irdata.analyse` to the median over the 24 measured Khepera II
+# curves of (reading - that curve's floor) at 0..60 mm: rms error 0.6 counts, at most 1.3.
+MEASURED_A = 931.5
+MEASURED_D0 = 4.95  # mm
+MEASURED_LAM = 23.12  # mm
+MEASURED_RANGE = 0.100  # m: R(100 mm) = 0.6 count; it is within noise (5) of the floor by 60 mm
+#: Per-robot spread and per-reading noise as estimated from the same data (irdata.analyse):
+#: floors (counts) and log-gains each = sensor term + day term (shared by the 8 sensors of one
+#: robot on one day) + sensor-by-day term, Gaussian; noise as standard deviations.
+MEASURED_IR_DEFAULTS: dict[str, float] = {
+    "floor_mean": 71.0,  # mean floor (reading at 60..90 mm) over the 24 curves
+    "floor_sd_sensor": 34.0,
+    "floor_sd_day": 8.0,
+    "floor_sd_sensor_day": 8.0,
+    "gain_sd_sensor": 0.16,  # of the natural log of the gain
+    "gain_sd_day": 0.17,
+    "gain_sd_sensor_day": 0.10,
+    "noise_sd": 5.0,  # counts, additive, per reading (bounded by the tails' scatter, 4.9)
+    "noise_rel": 0.02,  # relative, per reading (bounded by the 10 mm residual, 1.6 %)
+}
+_MEAS_GRID_MM = np.append(np.arange(0.0, 95.0 + 1e-9, 0.25), MEASURED_RANGE * 1000.0)
+_MEAS_GRID_R = np.append(MEASURED_A / (1.0 + _MEAS_GRID_MM[:-1] / MEASURED_D0)
+                         * np.exp(-_MEAS_GRID_MM[:-1] / MEASURED_LAM), 0.0)
+_SQRT3 = math.sqrt(3.0)  # a uniform draw in [-1, 1) times sqrt(3) has unit variance
+
+# ir_model=ksim: the paper's simulator (reference khepera.md 5.1). Three "rays" of 5 samples in
+# half-size world units (so 2 mm each) from the sensor, (lateral, forward); a sample is
+# occupied when the MuJoCo ray cast towards it hits at or before it. Each KSim ray is worth the
+# value of its first occupied sample; the reading is the sum of the three.
+_KSIM_SAMPLES = {  # ray: ((lateral, forward) in KSim units, ...), values
+    0: (((-2, 2), (-4, 4), (-5, 8), (-7, 13), (-9, 20)), (1023, 800, 600, 400, 60)),
+    1: (((0, 6), (0, 10), (0, 16), (0, 22), (0, 29)), (900, 750, 650, 160, 40)),
+    2: (((2, 2), (4, 4), (5, 8), (7, 13), (9, 20)), (1023, 800, 600, 400, 60)),
+}
+KSIM_UNIT_MM = 2.0
+
+
+def _ksim_geometry() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ray angles (deg, one cast per distinct sample direction) and, per sample in KSim order,
+    the cast it reads, its distance (m) and its value."""
+    angles: list[float] = []
+    cast, dist, value = [], [], []
+    for r in (1, 0, 2):  # the straight ray first: its cast is the optical axis
+        for (lat, fwd), v in zip(*_KSIM_SAMPLES[r], strict=True):
+            phi = round(math.degrees(math.atan2(lat, fwd)), 9)
+            if phi not in angles:
+                angles.append(phi)
+            cast.append(angles.index(phi))
+            dist.append(math.hypot(lat, fwd) * KSIM_UNIT_MM / 1000.0)
+            value.append(float(v))
+    order = np.r_[5:10, 0:5, 10:15]  # back to KSim ray order 0, 1, 2
+    return (np.array(angles), np.array(cast)[order], np.array(dist)[order],
+            np.array(value)[order])
+
+
+KSIM_FAN_DEG, _KSIM_CAST, _KSIM_DIST, _KSIM_VALUE = _ksim_geometry()
+KSIM_RANGE = float(_KSIM_DIST.max())  # 58 mm: the straight ray's last sample
+
+
+@dataclass(frozen=True)
+class IrParams:
+    """One drawn robot: per-sensor gain and floor (counts) of its IR proximity sensors."""
+
+    gain: np.ndarray
+    floor: np.ndarray
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {"gain": [float(g) for g in self.gain], "floor": [float(f) for f in self.floor]}
+
+
+_UNIT = IrParams(np.ones(N_SENSORS), np.zeros(N_SENSORS))
+
+
+class IrModel:
+    """Base: the RoadNarrows table (`ir_model: roadnarrows`, the earlier default) with the
+    `robot.noise` levels: +-proximity multiplicative, 0..proximity_floor additive, uniform."""
+
+    name = "roadnarrows"
+    fan_deg = FAN_DEG
+    range_m = PROX_RANGE
+
+    def __init__(self, levels: NoiseLevels = NoiseLevels(), params: dict | None = None) -> None:
+        self.levels = levels
+
+    @property
+    def rays_per_sensor(self) -> int:
+        return len(self.fan_deg)
+
+    def draw_params(self, rng: np.random.Generator) -> IrParams:
+        """The per-sensor parameters of one episode's robot (none here)."""
+        return _UNIT
+
+    def nominal_params(self) -> IrParams:
+        return _UNIT
+
+    def noise_tables(self, params: IrParams, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(gain, offset) per step and sensor from the uniform draws `noise` (steps, 2, 8)."""
+        return proximity_noise(noise, self.levels)
+
+    def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        """(B, 8) readings from raw rangefinder distances (B, 8 * rays_per_sensor) in m;
+        gain/offset (B, 8) from `noise_tables`, or None for the noise-free nominal sensor."""
+        return proximity_readings(rays, gain, offset)
+
+
+class MeasuredIr(IrModel):
+    """`ir_model: measured`: a Khepera II as measured (ens3_mj.irdata documents the numbers).
+
+    Ray k of a sensor contributes w_k * R(d_k) (the same fan and angular weights as the table
+    model; R is tabulated every 0.25 mm and interpolated, which stays within 0.1 count of the
+    formula); the strongest ray counts. Reading = clip(rint(g_s * S * (1 + rel * n1) + f_s +
+    sd * n2), 0, 1023) with the episode's gain g_s and floor f_s of sensor s and per-reading
+    noise n1, n2 of unit variance (uniform). Noise off: g = 1, f = floor_mean, no noise.
+    """
+
+    name = "measured"
+    range_m = MEASURED_RANGE
+
+    def __init__(self, levels: NoiseLevels = NoiseLevels(), params: dict | None = None) -> None:
+        super().__init__(levels)
+        self.p = {**MEASURED_IR_DEFAULTS, **(params or {})}
+
+    def draw_params(self, rng: np.random.Generator) -> IrParams:
+        """Gaussian sensor + day + sensor-by-day terms, the day term shared by all sensors;
+        floors are clipped at 0 (a reading cannot be negative)."""
+        p = self.p
+        z = rng.standard_normal((2, 2 * N_SENSORS + 1))
+        zf, zg = z[0], z[1]
+        n = N_SENSORS
+        floor = (p["floor_mean"] + p["floor_sd_sensor"] * zf[:n] + p["floor_sd_day"] * zf[n]
+                 + p["floor_sd_sensor_day"] * zf[n + 1:])
+        log_gain = (p["gain_sd_sensor"] * zg[:n] + p["gain_sd_day"] * zg[n]
+                    + p["gain_sd_sensor_day"] * zg[n + 1:])
+        return IrParams(np.exp(log_gain), np.maximum(floor, 0.0))
+
+    def nominal_params(self) -> IrParams:
+        return IrParams(np.ones(N_SENSORS), np.full(N_SENSORS, self.p["floor_mean"]))
+
+    def noise_tables(self, params: IrParams, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        gain = params.gain * (1.0 + self.p["noise_rel"] * _SQRT3 * noise[..., 0, :])
+        offset = params.floor + self.p["noise_sd"] * _SQRT3 * noise[..., 1, :]
+        return gain, offset
+
+    def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        lit = np.interp(rays * 1000.0, _MEAS_GRID_MM, _MEAS_GRID_R, left=0.0, right=0.0)
+        lit = lit.reshape(*rays.shape[:-1], N_SENSORS, len(FAN_DEG))
+        lit *= FAN_WEIGHT
+        clean = np.maximum(lit[..., 0], lit[..., 1])
+        for k in range(2, len(FAN_DEG)):
+            np.maximum(clean, lit[..., k], out=clean)
+        if gain is None:
+            clean += self.p["floor_mean"]
+        else:
+            clean *= gain
+            clean += offset
+        np.rint(clean, out=clean)
+        return np.clip(clean, 0.0, PROX_MAX, out=clean)
+
+
+class KsimIr(IrModel):
+    """`ir_model: ksim`: the paper's Khepera Simulator (khepera.md 5.1), on MuJoCo ray casts.
+
+    One cast per distinct sample direction (0, +-45, +-32.0, +-28.3, +-24.2 degrees): a sample
+    is occupied when its direction's ray hits at or before the sample's distance, a KSim ray is
+    worth its first occupied sample (the values fall along each ray, so that is the largest
+    occupied value), the reading is the sum b0 + b1 + b2. Noise: a sum below 7 becomes Rnd(7)
+    (0..6), above 1022 it is 1023, otherwise it is scaled by a uniform factor within
+    +-robot.noise.proximity (KSim: +-10 %) and capped at 1023 (rounded, where KSim truncates).
+    """
+
+    name = "ksim"
+    fan_deg = KSIM_FAN_DEG
+    range_m = KSIM_RANGE
+
+    def noise_tables(self, params: IrParams, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        gain = 1.0 + self.levels.proximity * noise[..., 0, :]
+        rnd7 = np.minimum(np.floor((noise[..., 1, :] + 1.0) * 3.5), 6.0)
+        return gain, rnd7
+
+    def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        d = rays.reshape(*rays.shape[:-1], N_SENSORS, len(self.fan_deg))[..., _KSIM_CAST]
+        occupied = (d >= 0.0) & (d <= _KSIM_DIST)
+        val = np.where(occupied, _KSIM_VALUE, 0.0).reshape(*d.shape[:-1], 3, 5).max(-1)
+        total = val[..., 0] + val[..., 1] + val[..., 2]
+        if gain is None:
+            return np.minimum(total, PROX_MAX)
+        scaled = np.minimum(np.rint(total * gain), PROX_MAX)
+        return np.where(total < 7.0, offset, np.where(total > 1022.0, PROX_MAX, scaled))
+
+
+class TwinIr(IrModel):
+    """The IR sensors of one measured robot on one day (`transfer.virtual robot=measured`).
+
+    Sensor s reads its own measured curve T_s, interpolated linearly in distance (T_s(90 mm)
+    beyond 90 mm and when nothing is in range), at the effective distance min_k d_k / w_k of
+    its fan (w_k = cos(1.5 phi_k): off-axis rays see an obstacle as farther away), so a flat
+    wall along the axis reads exactly T_s(d). Noise on adds the measured per-reading noise
+    (noise_sd counts, uniform); there is no per-episode draw: the robot is that day's robot.
+    """
+
+    name = "twin"
+    range_m = MEASURED_RANGE
+
+    def __init__(self, day: int, levels: NoiseLevels = NoiseLevels(),
+                 params: dict | None = None) -> None:
+        from .irdata import DISTANCES_MM, measured_curves
+
+        super().__init__(levels)
+        curves = measured_curves()
+        if day not in curves:
+            raise ValueError(f"no measured day {day}; measured days: {sorted(curves)}")
+        self.day = day
+        self.table = curves[day]
+        self.table_mm = DISTANCES_MM
+        self.noise_sd = {**MEASURED_IR_DEFAULTS, **(params or {})}["noise_sd"]
+
+    def nominal_params(self) -> IrParams:
+        return IrParams(np.ones(N_SENSORS), self.table[:, -1].copy())
+
+    def draw_params(self, rng: np.random.Generator) -> IrParams:
+        return self.nominal_params()
+
+    def noise_tables(self, params: IrParams, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.ones(noise.shape[:-2] + (N_SENSORS,)), self.noise_sd * _SQRT3 * noise[..., 1, :]
+
+    def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        d = rays.reshape(*rays.shape[:-1], N_SENSORS, len(FAN_DEG))
+        hit = (d >= 0.0) & (d <= self.range_m)
+        eff = np.where(hit, d / FAN_WEIGHT, np.inf).min(-1) * 1000.0  # (B, 8) mm
+        out = np.empty_like(eff)
+        for s in range(N_SENSORS):
+            out[..., s] = np.interp(eff[..., s], self.table_mm, self.table[s])
+        if offset is not None:
+            out += offset
+        np.rint(out, out=out)
+        return np.clip(out, 0.0, PROX_MAX, out=out)
+
+
+def make_ir_model(name: str, levels: NoiseLevels = NoiseLevels(),
+                  params: dict | None = None) -> IrModel:
+    """The IrModel of `robot.ir_model` (config.py validates the name and the parameters)."""
+    cls = {"measured": MeasuredIr, "roadnarrows": IrModel, "ksim": KsimIr}[name]
+    return cls(levels, params)
+
+
+def ir_fan(name: str) -> np.ndarray:
+    """Ray angles (deg about the optical axis) the rangefinders of `robot.ir_model` cast."""
+    return KsimIr.fan_deg if name == "ksim" else FAN_DEG

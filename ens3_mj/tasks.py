@@ -16,6 +16,7 @@ from .arenas import KheperaArena
 from .config import TaskSpec
 from .episode import Episode
 from .robot import Khepera
+from .sensors import ir_fan
 
 
 class KheperaTask(composer.Task):
@@ -26,7 +27,7 @@ class KheperaTask(composer.Task):
         self.noise = noise
         self._arena = KheperaArena(spec.arena)
         self._arena.mjcf_model.option.timestep = spec.robot.physics_timestep
-        self.robot = Khepera()
+        self.robot = Khepera(fan_deg=ir_fan(spec.robot.ir_model))
         self._arena.add_free_entity(self.robot)
         self.set_timesteps(control_timestep=spec.robot.control_period,
                            physics_timestep=spec.robot.physics_timestep)

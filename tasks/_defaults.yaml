@@ -18,9 +18,20 @@ robot:
   physics_timestep: 0.02  # s; 2 physics steps per control step, stable with implicitfast
   max_speed: 10         # wheel speed (pulses / 10 ms, 8.3 mm/s each) at motor signal 1.0
   quantize_speed: true  # send integer speeds, as the real robot takes
+  ir_model: measured    # IR proximity: measured (fitted to a real Khepera II) | roadnarrows | ksim
+  ir:                   # ir_model=measured, estimated from data/khepera2_ir_measured.json
+    floor_mean: 71      # counts: each sensor's constant floor, mean over robots
+    floor_sd_sensor: 34 # sd of the floor from sensor to sensor
+    floor_sd_day: 8     # sd of a shift of all 8 floors together (day to day)
+    floor_sd_sensor_day: 8
+    gain_sd_sensor: 0.16  # sd of log(gain) from sensor to sensor
+    gain_sd_day: 0.17   # sd of log(gain) shared by all sensors (day to day)
+    gain_sd_sensor_day: 0.10
+    noise_sd: 5         # per-reading noise, counts (sd)
+    noise_rel: 0.02     # per-reading noise, relative (sd)
   noise:
-    proximity: 0.10     # multiplicative, uniform +-10 %
-    proximity_floor: 10 # additive noise floor, uniform 0..10
+    proximity: 0.10     # roadnarrows and ksim: multiplicative, uniform +-10 %
+    proximity_floor: 10 # roadnarrows: additive noise floor, uniform 0..10
     light: 0.05         # multiplicative, uniform +-5 %
 selection:
   pressure: 4.0         # rank-based: weight exp(-pressure * rank / (n - 1))
