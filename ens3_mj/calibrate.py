@@ -1,14 +1,21 @@
 """Sensor calibration: one sensor facing a flat wall (or a lamp), noise off, as a CSV.
 
-    python -m ens3_mj.calibrate sensor=proximity            # distance_mm,reading
+    python -m ens3_mj.calibrate sensor=proximity            # distance_mm,reading (nominal)
+    python -m ens3_mj.calibrate sensor=proximity robots=200 # distance_mm,p05,p50,p95
+    python -m ens3_mj.calibrate sensor=proximity ir_model=ksim
     python -m ens3_mj.calibrate sensor=light plot=docs/calibration_light.png
 
-so anyone can put the model next to the Khepera manual's tables (reference khepera.md 3).
+so anyone can put the model next to the measured curves (data/khepera2_ir_measured.json) and
+the Khepera manual's tables (reference khepera.md 3). `robots=N` draws N robots (episode
+seeds 0..N-1, per-sensor gains and floors of robot.ir_model) and reads each of their 8 sensors
+facing a flat wall along its own axis at 0..90 mm, noise on; the CSV gives the 5th, 50th and
+95th percentile over the N x 8 readings at each distance.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 
 import mujoco
@@ -18,16 +25,12 @@ from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
 from .evaluator import compile_model
-from .sensors import (
-    LIGHT_TABLE_MM,
-    LIGHT_TABLE_READING,
-    PROX_TABLE_MM,
-    PROX_TABLE_READING,
-)
+from .sensors import LIGHT_TABLE_MM, LIGHT_TABLE_READING
 
 SENSOR = 2  # front sensor, left of centre: heading 0, 27 mm ahead of the robot's centre
 SENSOR_X = 0.027
 WALL_X = 0.5  # m: face of the calibration wall
+BAND_MM = list(range(0, 91, 10))
 PROX_MM = [5, 8, 10, 15, 20, 25, 30, 35, 40, 50, 60, 70, 80, 90, 100, 110, 120, 130]
 LIGHT_MM = [50, 75, 100, 150, 200, 300, 400, 550, 750, 900, 1000, 1200]
 
@@ -38,11 +41,57 @@ def _episode(arena: dict) -> tuple[Episode, mujoco.MjData]:
     return Episode(spec, model, noise=False, light=True), mujoco.MjData(model)
 
 
-def proximity_curve(distances_mm: list[float]) -> np.ndarray:
-    """Reading of sensor 2 facing a flat wall at each distance (mm from the sensor)."""
-    arena = {"size": 3.0, "obstacles": [{"shape": "box", "pos": [WALL_X + 0.05, 0.0],
-                                         "size": [0.05, 0.5], "yaw": 0}], "lamps": []}
-    ep, data = _episode(arena)
+WALL_ARENA = {"size": 3.0, "obstacles": [{"shape": "box", "pos": [WALL_X + 0.05, 0.0],
+                                           "size": [0.05, 0.5], "yaw": 0}], "lamps": []}
+
+
+def _wall_episode(ir_model: str | None, noise: bool, steps: int = 1
+                  ) -> tuple[Episode, mujoco.MjData]:
+    """An episode in front of the calibration wall with robot.ir_model = `ir_model`."""
+    overrides = [f"robot.ir_model={ir_model}"] if ir_model else []
+    spec = dataclasses.replace(load_spec("obstacle", overrides), arena=WALL_ARENA, steps=steps)
+    model = compile_model(spec)
+    return Episode(spec, model, noise=noise, light=False), mujoco.MjData(model)
+
+
+def _facing_poses(ep: Episode, data: mujoco.MjData, distances_mm: list[float]
+                  ) -> list[list[tuple[float, float, float]]]:
+    """Per sensor, the robot poses that put that sensor `d` mm from the wall, facing it."""
+    poses = []
+    sites = ep.sensors.ls_sites  # same x, y and heading as the IR sites (models/khepera.xml)
+    for s in range(8):
+        ep.place(data, 0.0, 0.0, 0.0)
+        heading = math.atan2(data.site_xmat[sites[s]][3], data.site_xmat[sites[s]][0])
+        ep.place(data, 0.0, 0.0, -heading)
+        px, py = data.site_xpos[sites[s]][:2]
+        poses.append([(WALL_X - d / 1000.0 - px, -py, -heading) for d in distances_mm])
+    return poses
+
+
+def proximity_band(robots: int, distances_mm: list[float] | None = None,
+                   ir_model: str | None = None) -> np.ndarray:
+    """(len(distances), 3): 5th/50th/95th percentile over `robots` drawn robots x 8 sensors of
+    the reading of a sensor facing a flat wall along its axis, noise on."""
+    mm = BAND_MM if distances_mm is None else list(distances_mm)
+    ep, data = _wall_episode(ir_model, noise=True, steps=8 * len(mm))
+    ep.reset(data, 0)
+    poses = _facing_poses(ep, data, mm)
+    out = np.zeros((robots, 8, len(mm)))
+    for k in range(robots):
+        mujoco.mj_resetData(ep.model, data)
+        ep.reset(data, k)
+        for s in range(8):
+            for j, pose in enumerate(poses[s]):
+                ep.t = s * len(mm) + j  # a fresh per-reading noise draw for every reading
+                ep.place(data, *pose)
+                out[k, s, j] = ep.proximity[s]
+    return np.percentile(out.reshape(-1, len(mm)), [5, 50, 95], axis=0).T
+
+
+def proximity_curve(distances_mm: list[float], ir_model: str | None = None) -> np.ndarray:
+    """Reading of sensor 2 facing a flat wall at each distance (mm from the sensor), noise off
+    (the nominal sensor of robot.ir_model: the default model unless `ir_model` is given)."""
+    ep, data = _wall_episode(ir_model, noise=False)
     out = []
     for d in distances_mm:
         ep.place(data, WALL_X - d / 1000.0 - SENSOR_X, 0.0075, 0.0)
@@ -62,22 +111,39 @@ def light_curve(distances_mm: list[float]) -> np.ndarray:
     return np.array(out)
 
 
-def plot(path: str) -> None:
-    """Both curves next to the manual's tables."""
+def proximity_panel(ax, robots: int = 200) -> None:
+    """The default model's band over `robots` drawn robots (p05..p95, p50) next to the 24
+    measured curves, with the nominal roadnarrows and ksim curves for comparison."""
+    from .irdata import DISTANCES_MM, measured_curves
+
+    for k, curves in enumerate(measured_curves().values()):
+        for s, c in enumerate(curves):
+            ax.plot(DISTANCES_MM, c, color="0.6", lw=0.8, alpha=0.8,
+                    label="real Khepera II, 8 sensors x 3 days" if k == s == 0 else None)
+    mm = np.arange(0.0, 91.0, 2.0)
+    band = proximity_band(robots, list(mm))
+    ax.fill_between(mm, band[:, 0], band[:, 2], color="C0", alpha=0.25,
+                    label=f"ir_model=measured, p05..p95 ({robots} robots x 8 sensors)")
+    ax.plot(mm, band[:, 1], color="C0", lw=2, label="ir_model=measured, p50")
+    fine = np.arange(0.0, 121.0, 1.0)
+    ax.plot(fine, proximity_curve(list(fine), "roadnarrows"), "C1--", lw=1.2,
+            label="ir_model=roadnarrows (earlier default)")
+    ax.plot(fine, proximity_curve(list(fine), "ksim"), "C3:", lw=1.5,
+            label="ir_model=ksim (paper's simulator)")
+    ax.set(xlabel="sensor to flat wall (mm)", ylabel="proximity reading", xlim=(0, 120),
+           ylim=(0, 1050), title="IR proximity, each sensor facing a wall")
+    ax.legend(fontsize=7)
+
+
+def plot(path: str, robots: int = 200) -> None:
+    """Both sensors next to their data (proximity: `proximity_panel`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    mm = np.arange(4, 131, 1.0)
-    a.plot(mm, proximity_curve(list(mm)), label="ens3-mj (sensor 2, flat wall)")
-    a.plot(PROX_TABLE_MM[1:-1], PROX_TABLE_READING[1:-1], "o", label="Khepera manual (white paper)")
-    a.fill_between(mm, 0.85 * np.interp(mm, PROX_TABLE_MM, PROX_TABLE_READING),
-                   1.15 * np.interp(mm, PROX_TABLE_MM, PROX_TABLE_READING), alpha=0.15,
-                   label="+-15 %")
-    a.set(xlabel="distance to wall (mm)", ylabel="proximity reading", title="IR proximity")
-    a.legend()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    proximity_panel(a, robots)
     lm = np.arange(50, 1201, 10.0)
     b.plot(lm, light_curve(list(lm)), label="ens3-mj (sensor 2, facing lamp)")
     b.plot(LIGHT_TABLE_MM[1:], LIGHT_TABLE_READING[1:], "o", label="Khepera manual (50 W lamp)")
@@ -88,22 +154,55 @@ def plot(path: str) -> None:
     fig.savefig(path, dpi=100)
 
 
+PROX_KEYS = ("robots", "ir_model")
+
+
+def _proximity_options(opts: dict[str, str]) -> tuple[int, str | None]:
+    """robots=N (drawn robots for the band, 0 = the nominal curve) and ir_model=NAME."""
+    from .sensors import IR_MODELS
+
+    try:
+        robots = int(opts.get("robots", 0))
+    except ValueError:
+        robots = -1
+    if robots < 0:
+        raise UserError(f"robots={opts['robots']!r} must be a whole number >= 1")
+    ir_model = opts.get("ir_model")
+    if ir_model is not None and ir_model not in IR_MODELS:
+        raise UserError(f"ir_model={ir_model!r} unknown; use one of {', '.join(IR_MODELS)}")
+    return robots, ir_model
+
+
+def print_band(robots: int, ir_model: str | None = None) -> None:
+    """The CSV distance_mm,p05,p50,p95 of `proximity_band` at 0..90 mm."""
+    band = proximity_band(robots, BAND_MM, ir_model)
+    print("distance_mm,p05,p50,p95")
+    for d, (p05, p50, p95) in zip(BAND_MM, band, strict=True):
+        print(f"{d},{p05:g},{p50:g},{p95:g}")
+
+
 def main(argv: list[str]) -> int:
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
-    unknown = [a for a in argv if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot")]
+    unknown = [a for a in argv
+               if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot", *PROX_KEYS)]
     if unknown or "--help" in argv:
         if "--help" in argv:
             print(__doc__)
             return 0
-        raise UserError(f"unknown argument {unknown[0]!r}; use sensor=proximity|light [plot=PNG]")
+        raise UserError(f"unknown argument {unknown[0]!r}; use sensor=proximity|light [plot=PNG]"
+                        " [robots=N] [ir_model=NAME]")
+    robots, ir_model = _proximity_options(opts)
     if "plot" in opts:
-        plot(opts["plot"])
+        plot(opts["plot"], robots or 200)
         print(f"wrote {opts['plot']}", file=sys.stderr)
         if "sensor" not in opts:
             return 0
     sensor = opts.get("sensor", "proximity")
+    if sensor == "proximity" and robots:
+        print_band(robots, ir_model)
+        return 0
     if sensor == "proximity":
-        dist, reading = PROX_MM, proximity_curve(PROX_MM)
+        dist, reading = PROX_MM, proximity_curve(PROX_MM, ir_model)
     elif sensor == "light":
         dist, reading = LIGHT_MM, light_curve(LIGHT_MM)
     else:

@@ -370,6 +370,8 @@ class Lockstep:
             s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
                      "light": [self._light[i].copy()], "motors": [], "reward": [],
                      "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)]}
+            ir = ep.draw_ir(episode_seed(job.seed))  # the episode's drawn IR sensors, (1, 8)
+            s.rec.update(ir_gain=[ir.gain], ir_floor=[ir.floor])
         self.active.append(i)
 
     # -- one control step of every active episode --------------------------------------------
