@@ -378,7 +378,7 @@ _SQRT3 = math.sqrt(3.0)  # a uniform draw in [-1, 1) times sqrt(3) has unit vari
 # half-size world units (so 2 mm each) from the sensor, (lateral, forward); a sample is
 # occupied when the MuJoCo ray cast towards it hits at or before it. Each KSim ray is worth the
 # value of its first occupied sample; the reading is the sum of the three.
-_KSIM_SAMPLES = {  # ray: ((lateral, forward) in KSim units, ...), values
+KSIM_SAMPLES = {  # ray: ((lateral, forward) in KSim units, ...), values
     0: (((-2, 2), (-4, 4), (-5, 8), (-7, 13), (-9, 20)), (1023, 800, 600, 400, 60)),
     1: (((0, 6), (0, 10), (0, 16), (0, 22), (0, 29)), (900, 750, 650, 160, 40)),
     2: (((2, 2), (4, 4), (5, 8), (7, 13), (9, 20)), (1023, 800, 600, 400, 60)),
@@ -392,7 +392,7 @@ def _ksim_geometry() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     angles: list[float] = []
     cast, dist, value = [], [], []
     for r in (1, 0, 2):  # the straight ray first: its cast is the optical axis
-        for (lat, fwd), v in zip(*_KSIM_SAMPLES[r], strict=True):
+        for (lat, fwd), v in zip(*KSIM_SAMPLES[r], strict=True):
             phi = round(math.degrees(math.atan2(lat, fwd)), 9)
             if phi not in angles:
                 angles.append(phi)

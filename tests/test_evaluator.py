@@ -88,16 +88,25 @@ def composer_episode(task: str, overrides: list[str], genome: Genome, seed: int)
     out = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     out["fitness"] = total
     out["collided"] = ep.collided
+    out["ir_gain"], out["ir_floor"] = ep.ir_draws.gain, ep.ir_draws.floor
     return out
 
 
 # -- exactness against the composer task ------------------------------------------------------
 
 CASES = [("obstacle", ["steps=400"], 0), ("light", ["steps=250"], 3),
-         ("light_moving", ["steps=250"], 5)]
+         ("light_moving", ["steps=250"], 5),
+         # the measured IR model (the default above) with strong heterogeneity and noise
+         ("obstacle", ["steps=300", "robot.ir_model=measured", "robot.ir.noise_sd=30",
+                       "robot.ir.noise_rel=0.2", "robot.ir.gain_sd_day=0.5"], 4),
+         ("obstacle", ["steps=300", "robot.ir_model=ksim"], 1),
+         ("light", ["steps=200", "robot.ir_model=ksim"], 2),
+         ("obstacle", ["steps=300", "robot.ir_model=roadnarrows"], 6)]
+CASE_IDS = ["obstacle", "light", "light_moving", "obstacle-measured-noisy", "obstacle-ksim",
+            "light-ksim", "obstacle-roadnarrows"]
 
 
-@pytest.mark.parametrize(("task", "overrides", "seed"), CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(("task", "overrides", "seed"), CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("kind", ["hand", "evolved"])
 def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
     spec = load_spec(task, overrides)
@@ -114,6 +123,8 @@ def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
     assert np.array_equal(tr["reward"], ref["reward"])
     assert res.fitness == ref["fitness"]
     assert res.collided == ref["collided"]
+    assert np.array_equal(tr["ir_gain"][0], ref["ir_gain"])  # the same drawn IR sensors
+    assert np.array_equal(tr["ir_floor"][0], ref["ir_floor"])
     # the same genome inside a full batch of others scores the same, too
     pop = population(spec, 9)
     pop.insert(4, genome)
@@ -151,8 +162,9 @@ def test_results_do_not_depend_on_batch_size_or_order(task):
     assert ref[3] == ref[-1]
 
 
-def test_mixed_seeds_in_one_batch():
-    spec = load_spec("light", ["steps=100"])
+@pytest.mark.parametrize("ir_model", ["measured", "ksim"])
+def test_mixed_seeds_in_one_batch(ir_model):
+    spec = load_spec("light", ["steps=100", f"robot.ir_model={ir_model}"])
     pop = population(spec, 6)
     ro = Rollout(spec)
     ref = {(k, s): ro.run(g, s).fitness for k, g in enumerate(pop) for s in (1, 2)}
@@ -197,6 +209,7 @@ def test_trace_matches_episode_helpers():
     tr = res.trace
     assert tr["pose"].shape == (61, 3) and tr["motors"].shape == (60, 2)
     assert tr["lamps"].shape == (61, 1, 3) and tr["odometry"].shape == (61, 2)
+    assert tr["ir_gain"].shape == tr["ir_floor"].shape == (1, 8)
     assert tuple(tr["pose"][0][:2]) == res.start_pose[:2]
     total = 0.0
     for r in tr["reward"]:  # the fitness is the running sum, in step order
@@ -209,7 +222,7 @@ def test_trace_matches_episode_helpers():
 def test_batch_sensing_equals_reference_implementation():
     """Episode/Lockstep readings (batch code) equal SensorSuite.proximity/light (the plain
     reference) at random poses near walls, obstacles and lamps, with and without noise."""
-    spec = load_spec("light_two")
+    spec = load_spec("light_two", ["robot.ir_model=roadnarrows"])  # the reference's model
     arena = dict(spec.arena, obstacles=[
         {"shape": "box", "pos": [0.2, 0.1], "size": [0.05, 0.1], "yaw": 20},
         {"shape": "cylinder", "pos": [-0.2, -0.1], "radius": 0.05}])

@@ -43,7 +43,7 @@ def test_unknown_task_lists_known_tasks():
 
 def test_proximity_curve_matches_manual_table():
     mm = [10, 15, 20, 30, 40, 50, 60]
-    readings = calibrate.proximity_curve([4.0, 6.0] + mm + [90.0, 110.0, 150.0])
+    readings = calibrate.proximity_curve([4.0, 6.0] + mm + [90.0, 110.0, 150.0], "roadnarrows")
     assert np.all(np.diff(readings) <= 0), readings  # monotone: closer reads higher
     assert readings[0] >= 1000  # saturates near 1023 at contact
     assert readings[-1] == 0  # nothing in range

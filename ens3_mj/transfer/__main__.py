@@ -34,10 +34,10 @@ from ..evaluator import Rollout, network_inputs
 from .loop import LoopResult, run_loop
 from .protocol import KheperaClient
 from .serial_robot import SerialRobot
-from .virtual import number, parse_kv, virtual_khepera
+from .virtual import number, parse_kv, twin_day, virtual_khepera
 
 KEYS = {"genome", "task", "port", "baud", "duration", "max_speed", "out", "seed", "timeout",
-        "time_scale"}
+        "time_scale", "robot", "day"}  # robot=measured [day=N]: port=virtual is a twin
 MM_PER_PULSE = 1.0 / 12.0
 AXLE_MM = 52.0
 SATURATED = 1000  # a proximity reading this high means touching (the sensor saturates <= 10 mm)
@@ -143,9 +143,12 @@ def _open_robot(opts: dict[str, str], spec: TaskSpec, seed: int, stack):
         raise UserError("port=DEVICE is required (e.g. port=/dev/ttyUSB0, or port=virtual)")
     baud = int(number(opts, "baud", 38400, int))
     virtual = None
+    if port != "virtual" and "robot" in opts:
+        raise UserError("robot=measured (a virtual twin) needs port=virtual")
     if port == "virtual":
         path, sim, emu = stack.enter_context(virtual_khepera(
-            spec.name, seed=seed, baud=baud, time_scale=number(opts, "time_scale", 1.0)))
+            spec.name, seed=seed, baud=baud, time_scale=number(opts, "time_scale", 1.0),
+            twin_day=twin_day(opts)))
         port, virtual = path, sim
     client = stack.enter_context(KheperaClient(port, baud=baud,
                                                timeout=number(opts, "timeout", 0.3)))

@@ -4,6 +4,10 @@ It steps the same model and the same per-step code (`Episode`) as evolution, one
 period at a time, either in real time on its own thread (`start()`, for the virtual Khepera on
 a pseudo-terminal) or on demand (`advance()`), and answers reads with the latest readings, so a
 controller loop cannot tell it from a robot on a serial line.
+
+`twin_day=N` makes it a virtual twin of the measured Khepera II (data/khepera2_ir_measured.json):
+its IR sensors read that calibration day's own per-sensor curves (`sensors.TwinIr`) instead of
+the statistical model evolution used; motion and timing come from the task config as usual.
 """
 
 from __future__ import annotations
@@ -19,18 +23,24 @@ import numpy as np
 from ..config import TaskSpec
 from ..episode import Episode, episode_seed
 from ..evaluator import compile_model
+from ..sensors import TwinIr
 
 
 class SimRobot:
     """MuJoCo-backed Khepera; speeds in pulses / 10 ms, readings in Khepera units."""
 
     def __init__(self, spec: TaskSpec, seed: int = 0, noise: bool = True,
-                 max_seconds: float = 3600.0) -> None:
+                 max_seconds: float = 3600.0, twin_day: int | None = None) -> None:
         steps = int(math.ceil(max_seconds / spec.robot.control_period))
+        ir = None
+        if twin_day is not None:  # a twin of the measured robot: its sensors cast the fan
+            spec = dataclasses.replace(spec, robot=dataclasses.replace(
+                spec.robot, ir_model="measured"))
+            ir = TwinIr(twin_day, params=spec.robot.ir)
         self.spec = dataclasses.replace(spec, steps=steps)
         self.model = compile_model(self.spec)
         self.data = mujoco.MjData(self.model)
-        self.episode = Episode(self.spec, self.model, noise=noise, light=True)
+        self.episode = Episode(self.spec, self.model, noise=noise, light=True, ir=ir)
         self.lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
