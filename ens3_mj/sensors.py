@@ -4,16 +4,17 @@ MuJoCo has no IR-reflection or light sensor, so both are computed here from the 
 `models/khepera.xml` and `mj_ray` / `mj_multiRay`. The same code serves the dm_control task and
 the fast evaluator, which is what makes their readings identical.
 
-Proximity (reference khepera.md section 3, the RoadNarrows white-paper table):
-  * each sensor casts a fan of 5 rays at 0, +-20, +-40 degrees about its optical axis, over a
-    range of 120 mm; the rays are MuJoCo rangefinders on the chassis (so the robot's own body
-    is excluded and the casting runs in C), computed once per control step;
-  * a ray hitting at distance d gives w(phi) * R(d): R is the calibration table interpolated
-    linearly (1023 at <= 8 mm ... 80 at 100 mm, tapering to 0 at 120 mm) and
-    w(phi) = cos(1.5 phi) the angular sensitivity (zero at +-60 degrees);
-  * the reading is the strongest ray, so a flat wall facing the sensor reads exactly R(d);
-  * noise: multiplicative uniform +-10 % plus a uniform 0..10 noise floor, then rounded and
-    clipped to 0..1023.
+Proximity (`robot.ir_model`, the IR models section below; rays are MuJoCo rangefinders on the
+chassis, so the robot's own body is excluded and the casting runs in C, once per control step):
+  * measured (default): a fan of 5 rays at 0, +-20, +-40 degrees, 100 mm range; a ray hitting
+    at d gives w(phi) * R(d), R fitted to 24 measured Khepera II curves (ens3_mj.irdata),
+    w(phi) = cos(1.5 phi); the strongest ray counts; then the episode's per-sensor gain and
+    floor (drawn from the measured spread) and per-reading noise, rounded, clipped 0..1023;
+  * roadnarrows (the earlier default, reference khepera.md section 3): the same fan over
+    120 mm through the RoadNarrows default table (1023 at <= 8 mm ... 80 at 100 mm, tapering
+    to 0 at 120 mm), multiplicative uniform +-10 % and a uniform 0..10 noise floor;
+  * ksim (the paper's simulator, khepera.md 5.1): 3 rays x 5 samples, the sum of the rays'
+    values, <7 -> Rnd(7), +-10 %; 9 casts per sensor, 58 mm range.
 Ambient light (manual's 50 W lamp table, same section):
   * each lamp darkens the 500 "dark" reading by D(d) * a(theta): D is the table's 500 - reading,
     interpolated linearly for 75..900 mm (425 at 75 mm ... 50 at 900 mm) and 45000 / d(mm)
@@ -22,12 +23,12 @@ Ambient light (manual's 50 W lamp table, same section):
     geom (walls, obstacles; geom group 0) first;
   * the reading is max(50, 500 - sum over lamps), times uniform +-5 % noise, rounded.
 
-Two implementations, bit-identical by test: `SensorSuite.proximity` / `SensorSuite.light` are the
-plain reference (one robot, written like the model above), and `proximity_readings` /
-`light_readings` compute the same numbers for a batch of robots at once with the same
-elementwise numpy operations in the same order (elementwise IEEE arithmetic does not depend on
-the array shape). `Episode` and the lockstep evaluator both use the batch form, so the composer
-task and the evaluator share one code path.
+Two implementations, bit-identical by test: `SensorSuite.proximity` (roadnarrows) /
+`SensorSuite.light` are the plain reference (one robot, written like the model above), and
+`IrModel.readings` / `light_readings` compute the same numbers for a batch of robots at once
+with elementwise numpy operations in the same order (elementwise IEEE arithmetic does not
+depend on the array shape). `Episode` and the lockstep evaluator both use the batch form, so
+the composer task and the evaluator share one code path.
 """
 
 from __future__ import annotations

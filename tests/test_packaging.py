@@ -1,4 +1,4 @@
-"""models/ and tasks/ ship in the wheel: the package works installed from it, from any folder."""
+"""models/, tasks/ and data/ ship in the wheel: the package works installed, from any folder."""
 
 from __future__ import annotations
 
@@ -17,9 +17,11 @@ def test_wheel_carries_models_and_tasks(tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     assert (site / "ens3_mj/_data/models/khepera.xml").is_file()
+    assert (site / "ens3_mj/_data/data/khepera2_ir_measured.json").is_file()
     prefix = str(site)
     code = ("import ens3_mj, ens3_mj.paths as p; "
             f"assert str(p.model_path()).startswith({prefix!r}); "
+            "from ens3_mj.irdata import measured_curves; assert len(measured_curves()) == 3; "
             "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation))")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, env={"PYTHONPATH": str(site), "MUJOCO_GL": "disable",
