@@ -19,7 +19,13 @@ distance_calibration.data). `analyse()` derives every number of `ir_model: measu
     the scatter of a curve's flat tail (60..90 mm) about its own mean (median over curves of
     the standard deviation) bounds the additive part, and the residual of floor + gain * R at
     10 mm (where placement errors matter least relative to the signal) bounds the relative
-    part.
+    part; the day-to-day scatter of one sensor's reading at one distance (8..35 counts,
+    `day_scatter`) bounds both from above.
+
+Found (2026-12-15): A = 931.5, d0 = 4.95 mm, lam = 23.12 mm (rms 0.6, max 1.3 counts at
+0..60 mm); floors 71 on average, sd 34 (sensor), 8 (day), 8 (sensor x day); log-gain sd
+0.16 (sensor), 0.17 (day), 0.10 (sensor x day); tail scatter 4.9 counts; relative residual
+at 10 mm 1.6 %. With three days the day terms rest on three values each: rough.
 """
 
 from __future__ import annotations
@@ -73,6 +79,7 @@ class Analysis:
     gain_sd: tuple[float, float, float]  # of log g, same three terms
     tail_sd: float  # median within-curve sd at 60..90 mm: bounds the additive noise
     rel_residual_10mm: float  # rms relative residual at 10 mm: bounds the relative noise
+    day_scatter: np.ndarray  # median over sensors of the sd across days, per distance
 
 
 def _two_way(x: np.ndarray) -> tuple[float, float, float]:
@@ -115,4 +122,5 @@ def analyse() -> Analysis:
         floors=floors, gains=gains, floor_mean=float(floors.mean()),
         floor_sd=_two_way(floors), gain_sd=_two_way(np.log(gains)),
         tail_sd=float(np.median(raw[:, :, 6:].std(-1, ddof=1))),
-        rel_residual_10mm=float(np.sqrt((rel10 ** 2).mean())))
+        rel_residual_10mm=float(np.sqrt((rel10 ** 2).mean())),
+        day_scatter=np.median(raw.std(0, ddof=1), axis=0))

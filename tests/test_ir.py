@@ -47,6 +47,7 @@ def test_constants_are_what_the_data_give():
     assert (p["gain_sd_sensor"], p["gain_sd_day"], p["gain_sd_sensor_day"]) == tuple(
         round(v, 2) for v in a.gain_sd)
     assert p["noise_sd"] == round(a.tail_sd) and p["noise_rel"] >= a.rel_residual_10mm
+    assert p["noise_sd"] < a.day_scatter[1:].min()  # below the day-to-day scatter
 
 
 def test_measured_band_matches_real_medians():
