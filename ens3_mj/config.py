@@ -100,7 +100,7 @@ class TaskSpec:
     def from_config(cls, cfg: DictConfig | dict) -> TaskSpec:
         c = to_dict(cfg)
         try:
-            robot = RobotSpec(**c.get("robot", {}))
+            robot = RobotSpec(**_robot_keys(c.get("robot", {})))
             spec = cls(
                 name=str(c["task"]),
                 experiment=str(c["experiment"]),
@@ -140,6 +140,15 @@ class TaskSpec:
             missing = {"alpha", "beta", "gamma"} - set(self.fitness)
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+
+
+def _robot_keys(robot: dict[str, Any]) -> dict[str, Any]:
+    """The robot section; one without ir_model was written before the key existed (a run's
+    saved config.yaml), when the only IR model was roadnarrows: replays and resumes of such
+    runs keep it. New configs get ir_model from tasks/_defaults.yaml."""
+    if isinstance(robot, dict) and "ir_model" not in robot:
+        return {**robot, "ir_model": "roadnarrows"}
+    return robot
 
 
 def _finite_nonneg(key: str, value: Any) -> None:

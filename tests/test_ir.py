@@ -205,6 +205,17 @@ def test_bad_ir_keys_end_in_one_line(override, names):
         assert "Traceback" not in r.stderr
 
 
+def test_a_config_from_before_ir_model_keeps_the_table_model():
+    """A run's config.yaml written before robot.ir_model existed was evolved with the
+    roadnarrows table: replaying or resuming it must not switch models."""
+    from ens3_mj.config import TaskSpec, compose, to_dict
+
+    cfg = to_dict(compose("obstacle"))
+    assert TaskSpec.from_config(cfg).robot.ir_model == "measured"
+    old = dict(cfg, robot={k: v for k, v in cfg["robot"].items() if k not in ("ir_model", "ir")})
+    assert TaskSpec.from_config(old).robot.ir_model == "roadnarrows"
+
+
 def test_ksim_and_measured_cast_their_own_rays():
     for name, k in (("measured", 5), ("roadnarrows", 5), ("ksim", 9)):
         spec = load_spec("obstacle", [f"robot.ir_model={name}"])
