@@ -11,7 +11,7 @@ distance_calibration.data). `analyse()` derives every number of `ir_model: measu
     the 24 curves of (reading - f) at 0..60 mm;
   * gain g (per curve) = least-squares scale of (reading - f) onto R at 10..40 mm (0 mm is
     saturated at 1020 on most sensors, beyond 40 mm the signal is within noise);
-  * heterogeneity: two-way (sensor x day) analysis of variance of f and of log g: a sensor
+  * heterogeneity: two-way (sensor x day) analysis of variance of log f and of log g: a sensor
     effect (differs from sensor to sensor, stays from day to day), a day effect common to all
     sensors of the robot (day 3 read about 20 % higher on every sensor) and a residual
     sensor-by-day term; each is reported as a standard deviation;
@@ -23,7 +23,9 @@ distance_calibration.data). `analyse()` derives every number of `ir_model: measu
     `day_scatter`) bounds both from above.
 
 Found (2026-12-15): A = 931.5, d0 = 4.95 mm, lam = 23.12 mm (rms 0.6, max 1.3 counts at
-0..60 mm); floors 71 on average, sd 34 (sensor), 8 (day), 8 (sensor x day); log-gain sd
+0..60 mm); floors: median 64, log sd 0.43 (sensor), 0.16 (day), 0.19 (sensor x day) (a
+log-normal spread gives p05/p50/p95 of 28/64/144 counts against the data's 31/63/141, a normal
+one 12/71/130); log-gain sd
 0.16 (sensor), 0.17 (day), 0.10 (sensor x day); tail scatter 4.9 counts; relative residual
 at 10 mm 1.6 %. With three days the day terms rest on three values each: rough.
 """
@@ -74,8 +76,8 @@ class Analysis:
     median_curve: np.ndarray  # median of the 24 raw curves at DISTANCES_MM
     floors: np.ndarray  # (3, 8)
     gains: np.ndarray  # (3, 8)
-    floor_mean: float
-    floor_sd: tuple[float, float, float]  # sensor, day (common), sensor-by-day
+    floor_median: float  # exp(mean log floor)
+    floor_sd: tuple[float, float, float]  # of log f: sensor, day (common), sensor-by-day
     gain_sd: tuple[float, float, float]  # of log g, same three terms
     tail_sd: float  # median within-curve sd at 60..90 mm: bounds the additive noise
     rel_residual_10mm: float  # rms relative residual at 10 mm: bounds the relative noise
@@ -119,8 +121,8 @@ def analyse() -> Analysis:
         a=a, d0=d0, lam=lam, fit_rms=float(np.sqrt((res ** 2).mean())),
         fit_max=float(np.abs(res).max()),
         median_curve=np.median(raw.reshape(-1, len(mm)), axis=0),
-        floors=floors, gains=gains, floor_mean=float(floors.mean()),
-        floor_sd=_two_way(floors), gain_sd=_two_way(np.log(gains)),
+        floors=floors, gains=gains, floor_median=float(np.exp(np.log(floors).mean())),
+        floor_sd=_two_way(np.log(floors)), gain_sd=_two_way(np.log(gains)),
         tail_sd=float(np.median(raw[:, :, 6:].std(-1, ddof=1))),
         rel_residual_10mm=float(np.sqrt((rel10 ** 2).mean())),
         day_scatter=np.median(raw.std(0, ddof=1), axis=0))

@@ -357,13 +357,14 @@ MEASURED_D0 = 4.95  # mm
 MEASURED_LAM = 23.12  # mm
 MEASURED_RANGE = 0.100  # m: R(100 mm) = 0.6 count; it is within noise (5) of the floor by 60 mm
 #: Per-robot spread and per-reading noise as estimated from the same data (irdata.analyse):
-#: floors (counts) and log-gains each = sensor term + day term (shared by the 8 sensors of one
-#: robot on one day) + sensor-by-day term, Gaussian; noise as standard deviations.
+#: log-floors and log-gains each = sensor term + day term (shared by the 8 sensors of one robot
+#: on one day) + sensor-by-day term, Gaussian (so floors and gains are log-normal); noise as
+#: standard deviations.
 MEASURED_IR_DEFAULTS: dict[str, float] = {
-    "floor_mean": 71.0,  # mean floor (reading at 60..90 mm) over the 24 curves
-    "floor_sd_sensor": 34.0,
-    "floor_sd_day": 8.0,
-    "floor_sd_sensor_day": 8.0,
+    "floor_median": 64.0,  # counts: median floor (reading at 60..90 mm) of the 24 curves
+    "floor_sd_sensor": 0.43,  # of the natural log of the floor
+    "floor_sd_day": 0.16,
+    "floor_sd_sensor_day": 0.19,
     "gain_sd_sensor": 0.16,  # of the natural log of the gain
     "gain_sd_day": 0.17,
     "gain_sd_sensor_day": 0.10,
@@ -463,7 +464,9 @@ class MeasuredIr(IrModel):
     model; R is tabulated every 0.25 mm and interpolated, which stays within 0.1 count of the
     formula); the strongest ray counts. Reading = clip(rint(g_s * S * (1 + rel * n1) + f_s +
     sd * n2), 0, 1023) with the episode's gain g_s and floor f_s of sensor s and per-reading
-    noise n1, n2 of unit variance (uniform). Noise off: g = 1, f = floor_mean, no noise.
+    noise n1, n2 of unit variance (uniform). Noise off: g = 1, f = floor_median, no noise.
+    Not modelled: sensors 0 and 5 of the measured robot read only 650..950 at contact (other
+    sensors 1020), and its readings come in steps of 4 counts.
     """
 
     name = "measured"
@@ -474,20 +477,20 @@ class MeasuredIr(IrModel):
         self.p = {**MEASURED_IR_DEFAULTS, **(params or {})}
 
     def draw_params(self, rng: np.random.Generator) -> IrParams:
-        """Gaussian sensor + day + sensor-by-day terms, the day term shared by all sensors;
-        floors are clipped at 0 (a reading cannot be negative)."""
+        """Log-normal floors and gains: Gaussian sensor + day + sensor-by-day terms of their
+        logarithms, the day term shared by all 8 sensors."""
         p = self.p
         z = rng.standard_normal((2, 2 * N_SENSORS + 1))
         zf, zg = z[0], z[1]
         n = N_SENSORS
-        floor = (p["floor_mean"] + p["floor_sd_sensor"] * zf[:n] + p["floor_sd_day"] * zf[n]
-                 + p["floor_sd_sensor_day"] * zf[n + 1:])
+        log_floor = (p["floor_sd_sensor"] * zf[:n] + p["floor_sd_day"] * zf[n]
+                     + p["floor_sd_sensor_day"] * zf[n + 1:])
         log_gain = (p["gain_sd_sensor"] * zg[:n] + p["gain_sd_day"] * zg[n]
                     + p["gain_sd_sensor_day"] * zg[n + 1:])
-        return IrParams(np.exp(log_gain), np.maximum(floor, 0.0))
+        return IrParams(np.exp(log_gain), p["floor_median"] * np.exp(log_floor))
 
     def nominal_params(self) -> IrParams:
-        return IrParams(np.ones(N_SENSORS), np.full(N_SENSORS, self.p["floor_mean"]))
+        return IrParams(np.ones(N_SENSORS), np.full(N_SENSORS, float(self.p["floor_median"])))
 
     def noise_tables(self, params: IrParams, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         gain = params.gain * (1.0 + self.p["noise_rel"] * _SQRT3 * noise[..., 0, :])
@@ -503,7 +506,7 @@ class MeasuredIr(IrModel):
         for k in range(2, len(FAN_DEG)):
             np.maximum(clean, lit[..., k], out=clean)
         if gain is None:
-            clean += self.p["floor_mean"]
+            clean += self.p["floor_median"]
         else:
             clean *= gain
             clean += offset

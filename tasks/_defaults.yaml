@@ -20,10 +20,10 @@ robot:
   quantize_speed: true  # send integer speeds, as the real robot takes
   ir_model: measured    # IR proximity: measured (fitted to a real Khepera II) | roadnarrows | ksim
   ir:                   # ir_model=measured, estimated from data/khepera2_ir_measured.json
-    floor_mean: 71      # counts: each sensor's constant floor, mean over robots
-    floor_sd_sensor: 34 # sd of the floor from sensor to sensor
-    floor_sd_day: 8     # sd of a shift of all 8 floors together (day to day)
-    floor_sd_sensor_day: 8
+    floor_median: 64    # counts: each sensor's constant floor, median over robots
+    floor_sd_sensor: 0.43 # sd of log(floor) from sensor to sensor
+    floor_sd_day: 0.16  # sd of log(floor) shared by all 8 sensors (day to day)
+    floor_sd_sensor_day: 0.19
     gain_sd_sensor: 0.16  # sd of log(gain) from sensor to sensor
     gain_sd_day: 0.17   # sd of log(gain) shared by all sensors (day to day)
     gain_sd_sensor_day: 0.10

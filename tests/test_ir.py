@@ -41,9 +41,9 @@ def test_constants_are_what_the_data_give():
     assert (a.a, a.d0, a.lam) == pytest.approx((MEASURED_A, MEASURED_D0, MEASURED_LAM), rel=2e-3)
     assert a.fit_rms < 1.0 and a.fit_max < 2.0
     p = MEASURED_IR_DEFAULTS
-    assert p["floor_mean"] == round(a.floor_mean)
+    assert p["floor_median"] == round(a.floor_median)
     assert (p["floor_sd_sensor"], p["floor_sd_day"], p["floor_sd_sensor_day"]) == tuple(
-        float(round(v)) for v in a.floor_sd)
+        round(v, 2) for v in a.floor_sd)
     assert (p["gain_sd_sensor"], p["gain_sd_day"], p["gain_sd_sensor_day"]) == tuple(
         round(v, 2) for v in a.gain_sd)
     assert p["noise_sd"] == round(a.tail_sd) and p["noise_rel"] >= a.rel_residual_10mm
@@ -63,7 +63,7 @@ def test_measured_band_matches_real_medians():
 
 
 def test_measured_nominal_reaches_its_floor_by_60_mm():
-    floor = MEASURED_IR_DEFAULTS["floor_mean"]
+    floor = MEASURED_IR_DEFAULTS["floor_median"]
     sd = MEASURED_IR_DEFAULTS["noise_sd"]
     r = calibrate.proximity_curve([10.0, 30.0, 50.0, 60.0, 90.0, 99.0, 105.0, 150.0])
     assert r[0] > floor + 150 and r[1] > floor + 25  # well above the floor up close
@@ -91,8 +91,10 @@ def test_heterogeneity_is_drawn_per_episode_seed():
     sd_g = math.sqrt(p["gain_sd_sensor"] ** 2 + p["gain_sd_day"] ** 2
                      + p["gain_sd_sensor_day"] ** 2)
     assert logg.std() == pytest.approx(sd_g, rel=0.1)
-    assert np.median(floors) == pytest.approx(p["floor_mean"], abs=5)
-    assert floors.min() >= 0.0
+    assert np.median(floors) == pytest.approx(p["floor_median"], rel=0.1)
+    # the spread of floors is the measured one (p05 / p95 of the 24 measured floors: 31 / 141)
+    lo, hi = np.percentile(floors, [5, 95])
+    assert 20 < lo < 40 and 120 < hi < 170
     # the day term moves all 8 sensors of a robot together: gains correlate across sensors
     c = np.corrcoef(logg.T)
     assert np.mean(c[np.triu_indices(8, 1)]) > 0.3
@@ -105,7 +107,7 @@ def test_heterogeneity_is_drawn_per_episode_seed():
     assert env2.task.episode.ir_params == first and first["model"] == "measured"
     assert len(first["gain"]) == len(first["floor"]) == 8
     noiseless = Episode(spec, compile_model(spec), noise=False).draws(5).ir_params
-    assert np.all(noiseless.gain == 1.0) and np.all(noiseless.floor == p["floor_mean"])
+    assert np.all(noiseless.gain == 1.0) and np.all(noiseless.floor == p["floor_median"])
 
 
 def test_roadnarrows_reproduces_its_table():
