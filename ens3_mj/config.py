@@ -6,6 +6,7 @@ config of a run; `TaskSpec` is the part that defines the experiment (arena, robo
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,6 +64,8 @@ class RobotSpec:
     noise: dict[str, float] = field(default_factory=lambda: {
         "proximity": 0.10, "proximity_floor": 10.0, "light": 0.05, "motor": 0.10})
     latency_steps: int = 1  # control periods between a reading and the network acting on it
+    ir_model: str = "measured"  # IR proximity model, see ens3_mj.sensors (IR_MODELS)
+    ir: dict[str, float] = field(default_factory=dict)  # ir_model=measured parameters
 
 
 @dataclass(frozen=True)
@@ -99,7 +102,7 @@ class TaskSpec:
         c = to_dict(cfg)
         validate_robot_world(c.get("robot") or {})
         try:
-            robot = RobotSpec(**c.get("robot", {}))
+            robot = RobotSpec(**_robot_keys(c.get("robot", {})))
             spec = cls(
                 name=str(c["task"]),
                 experiment=str(c["experiment"]),
@@ -134,6 +137,7 @@ class TaskSpec:
                             f"of robot.physics_timestep={r.physics_timestep}")
         if not 0 < r.max_speed <= 127:
             raise UserError(f"robot.max_speed={r.max_speed} must be in (0, 127] speed units")
+        _validate_ir(r)
         if self.experiment == "light":
             missing = {"alpha", "beta", "gamma"} - set(self.fitness)
             if missing:
@@ -154,6 +158,52 @@ def validate_robot_world(robot: dict[str, Any]) -> None:
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise UserError(f"robot.latency_steps={v!r} invalid; use a whole number >= 0 "
                             "(control periods; 0 = none, 1 = the serial link's)")
+
+
+def _robot_keys(robot: dict[str, Any]) -> dict[str, Any]:
+    """The robot section; one without ir_model was written before the key existed (a run's
+    saved config.yaml), when the only IR model was roadnarrows: replays and resumes of such
+    runs keep it; likewise latency 0 and no motion noise. New configs get every key from
+    tasks/_defaults.yaml."""
+    if not isinstance(robot, dict):
+        return robot
+    out = dict(robot)
+    if "ir_model" not in out:
+        out["ir_model"] = "roadnarrows"
+    # likewise the world of issue 11's motion: no latency, no motion noise before the keys
+    out.setdefault("latency_steps", 0)
+    if isinstance(out.get("noise"), dict) and "motor" not in out["noise"]:
+        out["noise"] = {**out["noise"], "motor": 0.0}
+    return out
+
+
+def _finite_nonneg(key: str, value: Any) -> None:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise UserError(f"{key}={value!r} must be a finite number >= 0")
+
+
+def _validate_ir(r: RobotSpec) -> None:
+    """robot.ir_model, robot.ir.* and the proximity noise levels (one line each, exit 2)."""
+    from .sensors import IR_MODELS, MEASURED_IR_DEFAULTS
+
+    if r.ir_model not in IR_MODELS:
+        raise UserError(f"robot.ir_model={r.ir_model!r} unknown; use one of "
+                        f"{', '.join(IR_MODELS)}")
+    if not isinstance(r.ir, dict):
+        raise UserError(f"robot.ir={r.ir!r} must be a mapping of "
+                        f"{', '.join(MEASURED_IR_DEFAULTS)}")
+    for key, value in r.ir.items():
+        if key not in MEASURED_IR_DEFAULTS:
+            raise UserError(f"robot.ir.{key} unknown; known keys: "
+                            f"{', '.join(MEASURED_IR_DEFAULTS)}")
+        _finite_nonneg(f"robot.ir.{key}", value)
+    for key in ("proximity", "proximity_floor"):
+        if key in (r.noise or {}):
+            _finite_nonneg(f"robot.noise.{key}", r.noise[key])
 
 
 def load_spec(task: str | TaskSpec, overrides: list[str] | None = None) -> TaskSpec:
