@@ -8,7 +8,13 @@ The run directory holds config.yaml (the resolved config), history.csv (determin
 same seed and config give the same file, whatever the worker count), timing.csv (wall-clock),
 genomes/gen_NNNN.json (the best of every generation), best.json (the best overall),
 checkpoint.json (after every generation, written atomically; JSON, never pickle) and
-recording.rrd (Rerun; open it with `rerun RUN_DIR/recording.rrd`).
+recording.rrd (Rerun; open it with `rerun RUN_DIR/recording.rrd`) and, at the end,
+summary.png (fitness and network size per generation). config.yaml ends with a `provenance:`
+block (versions, git commit, command line, date, host) that resume ignores; every genome file
+carries a `meta` block (run id, task, seed, generation, fitness) that loading ignores.
+
+Without out=, the run folder is runs/<task>-seed<seed>, or runs/<task>-seed<seed>-2, -3, ...
+when that exists: a new run never reuses another run's folder; continue one with resume=DIR.
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
+from . import runinfo
+from .cli import emit
+from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
@@ -88,11 +97,8 @@ def check_config(cfg: dict[str, Any]) -> None:
         raise UserError(f"evaluator={cfg['evaluator']!r} unknown; use pool or ray")
 
 
-def print_help(task: str) -> None:
-    cfg = to_dict(compose(task))
-    print(__doc__)
-    print(f"Defaults for task={task} (tasks/{task}.yaml):\n")
-    print(OmegaConf.to_yaml(OmegaConf.create(cfg)))
+def print_help(task: str) -> int:
+    return cli_help(__doc__, task)
 
 
 # -- run directory ---------------------------------------------------------------------------
@@ -103,6 +109,8 @@ class RunDir:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.genomes = path / "genomes"
+        self.provenance: dict[str, Any] = {}
+        self.meta: dict[str, Any] = {}  # run id, task, seed: written into every genome file
 
     @property
     def checkpoint(self) -> Path:
@@ -118,17 +126,23 @@ class RunDir:
                       if p.stem[4:].isdigit())
 
     def create(self, cfg: dict[str, Any]) -> None:
+        """Write config.yaml: the resolved config, then the provenance block."""
         self.genomes.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.path / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(cfg)))
+        doc = {**cfg, "provenance": self.provenance} if self.provenance else cfg
+        atomic_write_text(self.path / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(doc)))
 
     def load_config(self) -> dict[str, Any]:
         f = self.path / "config.yaml"
         if not f.is_file():
             raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
         try:
-            return to_dict(OmegaConf.load(f))
+            cfg = to_dict(OmegaConf.load(f))
         except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
             raise UserError(f"{f} is not a valid config ({' '.join(str(exc).split())})") from None
+        # provenance says where the run came from, not what it is: never part of the config
+        prov = cfg.pop("provenance", None) if isinstance(cfg, dict) else None
+        self.provenance = prov if isinstance(prov, dict) else {}
+        return cfg
 
     def load_checkpoint(self) -> dict[str, Any]:
         f = self.checkpoint
@@ -153,8 +167,10 @@ class RunDir:
     def write_generation(self, history: list[dict], timing: list[dict], result: GenerationResult,
                          best: dict, state: dict) -> None:
         """Everything of one finished generation; the checkpoint goes last."""
-        result.best_genome.save(self.genome_file(result.generation))
-        Genome.from_dict(best["genome"]).save(self.path / "best.json")
+        self._with_meta(result.best_genome, result.generation, result.best_fitness,
+                        result.best_task_fitness).save(self.genome_file(result.generation))
+        self._with_meta(Genome.from_dict(best["genome"]), best["generation"],
+                        best["fitness"]).save(self.path / "best.json")
         atomic_write_text(self.path / "history.csv", _csv(HISTORY_COLUMNS, history))
         atomic_write_text(self.path / "timing.csv",
                           _csv(["generation", "wall_s", "evals_per_s"], timing))
@@ -162,6 +178,15 @@ class RunDir:
               "generation": result.generation + 1, "state": state, "history": history,
               "timing": timing, "best": best}
         atomic_write_text(self.checkpoint, json.dumps(ck))
+
+
+    def _with_meta(self, genome: Genome, generation: int, fitness: float,
+                   task_fitness: float | None = None) -> Genome:
+        g = genome.copy()
+        g.meta = {**self.meta, "generation": int(generation), "fitness": float(fitness)}
+        if task_fitness is not None:
+            g.meta["task_fitness"] = float(task_fitness)
+        return g
 
 
 def _csv(columns: list[str], rows: list[dict]) -> str:
@@ -191,19 +216,10 @@ def history_row(r: GenerationResult) -> dict[str, Any]:
 
 # -- the run ---------------------------------------------------------------------------------
 
-def _fmt_eta(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "?"
-    m, s = divmod(int(seconds), 60)
-    h, m = divmod(m, 60)
-    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s"
-
-
 def main(argv: list[str]) -> int:
     task, resume, overrides, help_ = parse_args(argv)
     if help_:
-        print_help(task or "light")
-        return 0
+        return print_help(task or "light")
     if resume is not None:
         run = RunDir(Path(resume))
         cfg = run.load_config()
@@ -219,7 +235,7 @@ def main(argv: list[str]) -> int:
         ck = run.load_checkpoint()
     else:
         cfg = to_dict(compose(task or "light", overrides))
-        out = cfg.get("out") or f"runs/{cfg['task']}-seed{cfg['seed']}"
+        out = cfg.get("out") or str(runinfo.default_out(cfg["task"], cfg["seed"]))
         cfg["out"] = out
         run = RunDir(Path(out))
         if run.checkpoint.exists():
@@ -229,17 +245,24 @@ def main(argv: list[str]) -> int:
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
     algo_cfg = ens3_config(cfg)
+    from .evaluator import default_workers
+
     if ck is None:
         algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
-        run.create(cfg)
+        run.provenance = runinfo.provenance(runinfo.new_run_id(run.path), argv)
     else:
         algo = ENS3.from_state_dict(ck["state"])
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
-        run.create(cfg)
-        print(f"resuming {run.path} at generation {algo.generation}", file=sys.stderr)
+        run.provenance.setdefault("run_id", run.path.resolve().name)
+        run.provenance["resumed"] = [*run.provenance.get("resumed", []),
+                                     runinfo.resumed_entry(argv)]
+    run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
+    emit(runinfo.headline(cfg, run.path, overrides, algo.generation if ck else None,
+                          int(cfg["workers"]) or default_workers()))
+    run.create(cfg)
     return evolve(cfg, spec, algo, run, history, timing, best)
 
 
@@ -251,6 +274,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
     generations = int(cfg["generations"])
     # the recorder first: a viewer that cannot be reached must fail before workers start
     recorder = make_recorder(cfg, spec, run.path, resumed=bool(history))
+    if algo.generation < generations:
+        emit(f"evaluating generation {algo.generation}: {algo.population_size} networks x "
+             f"{spec.steps} steps each (a line per finished generation follows)")
     evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
     replayer = Rollout(spec) if recorder.wants_replays else None
     t_start = time.perf_counter()
@@ -276,11 +302,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
             recorder.log_generation(result, row, wall, replay)
             done_here += 1
             per_gen = (time.perf_counter() - t_start) / done_here
-            print(f"gen {result.generation:4d}  best {result.best_fitness:9.1f}  "
-                  f"mean {result.mean_fitness:9.1f}  pop {result.population_size:3d}  "
-                  f"net {row['best_hidden']}h/{row['best_synapses']}s  "
-                  f"{len(genomes) / wall:6.1f} eval/s  "
-                  f"ETA {_fmt_eta(per_gen * (generations - algo.generation))}", flush=True)
+            emit(runinfo.progress_line(row, generations, len(genomes) / wall,
+                                       per_gen * (generations - algo.generation)))
     except KeyboardInterrupt:
         print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
               f"python -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
@@ -288,8 +311,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
     finally:
         evaluator.close()
         recorder.close()
-    print(f"done: best fitness {best['fitness']:.1f} (generation {best['generation']}); "
-          f"run directory {run.path}", file=sys.stderr)
+    _, plot_note = runinfo.summary_png(run.path)
+    emit(runinfo.summary_text(cfg, run.path, best, history, time.perf_counter() - t_start,
+                              getattr(recorder, "path", None), plot_note))
     return 0
 
 

@@ -1,0 +1,231 @@
+"""What a run folder says about itself: its default name, provenance, the lines a run prints
+and the end-of-run summary (stdout and summary.png).
+
+Kept apart from `ens3_mj.evolve` so the run loop stays about evolution.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import platform
+import secrets
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+
+# keys whose value is shown in the first line of a run, in this order
+HEADLINE_KEYS = ("task", "seed", "population", "generations", "steps", "workers")
+
+
+# -- the default run folder -----------------------------------------------------------------
+
+def default_out(task: str, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
+    """runs/<task>-seed<seed>, or the first free -2, -3, ... when that exists.
+
+    A default folder is never reused: a second run (with other overrides or the same) gets a
+    new name, so no run continues or overwrites another silently; resume= names a run.
+    """
+    base = Path(root) / f"{task}-seed{seed}"
+    if not base.exists():
+        return base
+    n = 2
+    while (p := base.with_name(f"{base.name}-{n}")).exists():
+        n += 1
+    return p
+
+
+# -- provenance -------------------------------------------------------------------------------
+
+def _version(dist: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def git_commit(where: Path | None = None) -> str | None:
+    """The commit of the source tree ens3_mj runs from (with '+dirty' for local changes), or
+    None outside a git checkout (an installed wheel)."""
+    src = where or Path(__file__).resolve().parent.parent
+    if not (src / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def new_run_id(out: Path) -> str:
+    """A run's id: folder name, UTC start time and 6 random hex digits (unique across copies)."""
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return f"{Path(out).name}-{stamp}-{secrets.token_hex(3)}"
+
+
+def provenance(run_id: str, argv: list[str] | None = None) -> dict[str, Any]:
+    """Where a run came from: versions, commit, command line, date, host."""
+    import mujoco
+    import numpy
+
+    args = sys.argv[1:] if argv is None else argv
+    return {
+        "run_id": run_id,
+        "ens3_mj": __version__,
+        "git_commit": git_commit(),
+        "command": shlex.join([sys.executable, "-m", "ens3_mj.evolve", *args]),
+        "cwd": os.getcwd(),
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "host": platform.node(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "dm_control": _version("dm-control"),
+        "numpy": numpy.__version__,
+        "rerun_sdk": _version("rerun-sdk"),
+    }
+
+
+def resumed_entry(argv: list[str] | None = None) -> dict[str, Any]:
+    """One resume session: when, where and with what it ran."""
+    p = provenance("", argv)
+    return {k: p[k] for k in ("date", "host", "command", "ens3_mj", "git_commit")}
+
+
+# -- what the run prints ---------------------------------------------------------------------
+
+def headline(cfg: dict[str, Any], out: Path, overrides: list[str], resumed_at: int | None,
+             workers: int) -> str:
+    """The first line of a run: the folder and the config it runs."""
+    parts = [f"{k}={cfg[k]}" for k in HEADLINE_KEYS if k in cfg]
+    if cfg.get("workers") == 0:
+        parts[-1] = f"workers=0 ({workers} cores)"
+    over = " ".join(overrides) if overrides else "none"
+    what = f"resuming {out} at generation {resumed_at}" if resumed_at is not None else (
+        f"run folder {out}")
+    return f"ens3-mj evolve: {what}  |  {' '.join(parts)}  |  overrides: {over}"
+
+
+def fmt_duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s}s"
+    m, s = divmod(s, 60)
+    if m < 60:
+        return f"{m}m{s:02d}s"
+    h, m = divmod(m, 60)
+    return f"{h}h{m:02d}m"
+
+
+def progress_line(row: dict[str, Any], generations: int, evals_per_s: float, eta_s: float,
+                  ) -> str:
+    """`gen 2 (3/50)  best 123.4  mean 56.7  pop 49  net best 2 hidden / 7 synapses  eval/s
+    8.1  ETA 4m10s`: the generation numbered as in history.csv and genomes/gen_NNNN.json (from
+    0), then how many of the run's generations are done."""
+    g = int(row["generation"])
+    w = len(str(generations))
+    return (f"gen {g:>{w}} ({g + 1:>{w}}/{generations})  "
+            f"best {float(row['best_fitness']):.1f}  mean {float(row['mean_fitness']):.1f}  "
+            f"pop {row['population']}  net best {row['best_hidden']} hidden / "
+            f"{row['best_synapses']} synapses  eval/s {evals_per_s:.1f}  "
+            f"ETA {fmt_duration(eta_s)}")
+
+
+def _shown(path: Path) -> str:
+    """A path as the user can type it from here: relative when below the current folder."""
+    p = Path(path)
+    if p.is_absolute():
+        try:
+            p = p.relative_to(Path.cwd())
+        except ValueError:
+            pass
+    return shlex.quote(str(p))
+
+
+def _tool(name: str) -> str:
+    """How to call a tool of this environment: this Python, or the binary beside it (the
+    venv's `rerun`), relative to the current folder when it lies below it."""
+    exe = Path(sys.executable)
+    if name != "python":
+        exe = exe.parent / name
+        if not exe.exists():
+            return name
+    return _shown(exe)
+
+
+def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: list[dict],
+                 wall_s: float, recording: Path | None, plot_note: str) -> str:
+    """The end-of-run summary: best, where everything is, what to run next."""
+    run = _shown(out)
+    py = _tool("python")
+    g = int(best["generation"])
+    row = next((r for r in history if int(r["generation"]) == g), None)
+    size = f" ({row['best_hidden']} hidden / {row['best_synapses']} synapses)" if row else ""
+    lines = [
+        f"done: {len(history)} generations of task={cfg['task']} seed={cfg['seed']} in "
+        f"{fmt_duration(wall_s)} (this session)",
+        f"best fitness {float(best['fitness']):.1f} from generation {g}{size}, numbered as in "
+        f"history.csv: {_shown(Path(out) / 'best.json')} = genomes/gen_{g:04d}.json",
+        f"run folder {run}: config.yaml, history.csv, genomes/, best.json, {plot_note}",
+        "next:",
+    ]
+    if recording is not None:
+        lines.append(f"  open the recording:   {_tool('rerun')} {_shown(recording)}")
+    lines += [
+        f"  replay the best:      {py} -m ens3_mj.replay {run} starts=5",
+        f"  check on a (virtual) Khepera: {py} -m ens3_mj.transfer check "
+        f"genome={_shown(Path(out) / 'best.json')} task={cfg['task']} port=virtual",
+    ]
+    return "\n".join(lines)
+
+
+def summary_png(run_dir: Path) -> tuple[Path | None, str]:
+    """RUN_DIR/summary.png from history.csv: best / mean fitness and network size per
+    generation. Returns (path or None, a note for the summary)."""
+    from .figures import read_history
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None, ("no summary.png (matplotlib is missing: pip install 'matplotlib>=3.8', "
+                      "a dependency of ens3-mj)")
+    h = read_history(run_dir)
+    if not h:
+        return None, "no summary.png (no finished generation)"
+    gen = h["generation"] + 1
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                               gridspec_kw={"height_ratios": [2, 1]})
+    a.plot(gen, h["best_fitness"], lw=1.5, label="best")
+    a.plot(gen, h["mean_fitness"], lw=1, label="mean")
+    a.plot(gen, h["median_fitness"], lw=1, ls="--", label="median")
+    a.set(ylabel="fitness", title=f"{Path(run_dir).name}: fitness per generation")
+    a.legend(fontsize=8)
+    b.plot(gen, h["best_hidden"], lw=1.5, label="hidden neurons of the best")
+    b.plot(gen, h["best_synapses"], lw=1.5, label="synapses of the best")
+    b.plot(gen, h["mean_synapses"], lw=1, ls="--", label="synapses, population mean")
+    b.set(xlabel="generation", ylabel="network size")
+    b.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(run_dir) / "summary.png"
+    tmp = path.with_name(".summary.png.tmp")
+    fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path, "summary.png (fitness and network size per generation)"
