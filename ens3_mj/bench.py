@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from .cli import print_help, wants_help
 from .config import TaskSpec, compose, load_spec, to_dict
 from .ens3.genome import Genome
 from .ens3.network import Network
@@ -62,9 +63,9 @@ def parse(argv: list[str]) -> dict:
     opts = {"quick": False, "paper": True, "population": 50, "steps": None, "reps": None,
             "seed": 0, "workers": 0, "composer_steps": None}
     for a in argv:
-        if a in ("-h", "--help", "help"):
-            print(__doc__)
-            raise SystemExit(0)
+        if wants_help([a]):
+            raise SystemExit(print_help(__doc__, "obstacle", heading=(
+                "The world and the networks come from task=obstacle:")))
         key, sep, value = a.partition("=")
         if not sep or key not in opts:
             raise UserError(f"unknown argument {a!r}; use key=value with keys {', '.join(opts)}")

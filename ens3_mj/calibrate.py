@@ -3,7 +3,8 @@
     python -m ens3_mj.calibrate sensor=proximity            # distance_mm,reading
     python -m ens3_mj.calibrate sensor=light plot=docs/calibration_light.png
 
-so anyone can put the model next to the Khepera manual's tables (reference khepera.md 3).
+so anyone can put the model next to the Khepera manual's tables (docs/reference/khepera.md,
+section 3).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 import mujoco
 import numpy as np
 
+from .cli import print_help, wants_help
 from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
@@ -64,7 +66,11 @@ def light_curve(distances_mm: list[float]) -> np.ndarray:
 
 def plot(path: str) -> None:
     """Both curves next to the manual's tables."""
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        raise UserError("plot= needs matplotlib, which is not installed; install it with "
+                        "pip install 'matplotlib>=3.8' (or reinstall: pip install -e .)") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -90,11 +96,11 @@ def plot(path: str) -> None:
 
 def main(argv: list[str]) -> int:
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
+    if wants_help(argv):
+        return print_help(__doc__, "light", prefix="robot.", heading=(
+            "The sensor model takes the robot settings of task=light:"))
     unknown = [a for a in argv if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot")]
-    if unknown or "--help" in argv:
-        if "--help" in argv:
-            print(__doc__)
-            return 0
+    if unknown:
         raise UserError(f"unknown argument {unknown[0]!r}; use sensor=proximity|light [plot=PNG]")
     if "plot" in opts:
         plot(opts["plot"])

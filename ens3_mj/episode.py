@@ -39,19 +39,31 @@ from .sensors import (
 ROBOT = "khepera/"
 
 
-def step_reward(light_task: bool, weights: tuple[float, float, float], motors: np.ndarray,
+def fitness_weights(spec: TaskSpec) -> tuple[float, ...]:
+    """(alpha, beta, gamma, forward_only) of a task's F2, as `step_reward` takes them."""
+    f = spec.fitness
+    return (*(float(f.get(k, 0.0)) for k in ("alpha", "beta", "gamma")),
+            float(bool(f.get("forward_only", 0.0))))
+
+
+def step_reward(light_task: bool, weights: tuple[float, ...], motors: np.ndarray,
                 light: np.ndarray) -> np.ndarray:
     """The per-step fitness term: F1's M0 + M1, or F2's alpha*M + beta*(1 - dM) + gamma*(1 - P_ls).
 
-    Vectorised over leading axes (motors (..., 2), light (..., 8)), so the composer task, the
-    batched evaluator and the transfer check score with this one function.
+    M = |M0| + |M1| pays driving backwards as much as forwards; with a fourth weight
+    `forward_only` (fitness.forward_only: true) M = max(M0, 0) + max(M1, 0) counts forward
+    motion only. Vectorised over leading axes (motors (..., 2), light (..., 8)), so the
+    composer task, the batched evaluator and the transfer check score with this one function.
     """
     motors = np.asarray(motors, dtype=float)
     m0, m1 = motors[..., 0], motors[..., 1]
     if not light_task:
         return m0 + m1
-    alpha, beta, gamma = weights
-    big = np.abs(m0) + np.abs(m1)
+    alpha, beta, gamma = weights[:3]
+    if len(weights) > 3 and weights[3]:
+        big = np.maximum(m0, 0.0) + np.maximum(m1, 0.0)
+    else:
+        big = np.abs(m0) + np.abs(m1)
     dm = np.abs(np.abs(m0) - np.abs(m1))
     p_ls = np.minimum(np.maximum((np.asarray(light).min(axis=-1) - 50.0) / 450.0, 0.0), 1.0)
     return alpha * big + beta * (1.0 - dm) + gamma * (1.0 - p_ls)
@@ -110,7 +122,7 @@ class Episode:
         if self.n_lamps and arena.get("lamp_motion") is not None:
             lamp0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "lamp0")
             self.lamp_mocap = int(model.body_mocapid[lamp0])
-        self.weights = tuple(spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
+        self.weights = fitness_weights(spec)
         self.light_task = spec.experiment == "light"
         # episode state
         self.t = 0

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .cli import help_task, print_help, wants_help
 from .config import TaskSpec, compose, to_dict
 from .errors import UserError, run_cli
 
@@ -142,9 +143,10 @@ def replay_spec(cfg: dict[str, Any], args: ReplayArgs) -> TaskSpec:
 
 
 def main(argv: list[str]) -> int:
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(__doc__)
-        return 0
+    if wants_help(argv):
+        return print_help(__doc__, help_task(argv), heading=(
+            "A run's config.yaml holds these keys, with the run's values; task= replays in "
+            "another task's arena."))
     args = parse_args(argv)
     from .evolve import RunDir
 

@@ -28,6 +28,7 @@ from .analysis import (
     turning_radius,
     without_lamps,
 )
+from .cli import print_help, wants_help
 from .config import TaskSpec, load_spec
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
@@ -438,9 +439,10 @@ def parse(argv: list[str]) -> Settings:
 
 
 def main(argv: list[str]) -> int:
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
-        return 0
+    if wants_help(argv):
+        return print_help(__doc__, "obstacle", heading=(
+            "Each experiment runs with its task's defaults (tasks/obstacle.yaml, "
+            "tasks/light.yaml; see python -m ens3_mj.evolve task=light --help):"))
     s = parse(argv)
     timings: dict[str, float] = {}
     obstacle, light = [], []

@@ -12,6 +12,7 @@ fitness:
   alpha: 0.1            # M = |M0| + |M1| in [0, 2]: move (see the note below)
   beta: 0.1             # dM = abs(|M0| - |M1|) in [0, 1]: do not turn
   gamma: 1.0            # P_ls = (min light reading - 50) / 450 in [0, 1]: be near the light
+  forward_only: false   # true: M = max(M0, 0) + max(M1, 0), pay forward motion only (README)
 arena:
   size: 1.0
   wall_height: 0.05

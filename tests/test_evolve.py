@@ -27,7 +27,7 @@ def _run(out: Path, *extra: str) -> int:
 
 
 def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ens3_mj.evolve", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "ens3_mj.evolve", *args],
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -64,8 +64,10 @@ def test_resume_equals_uninterrupted(tmp_path):
     assert main([f"resume={tmp_path / 'part'}", "generations=5"]) == 0
     full = (tmp_path / "full" / "history.csv").read_bytes()
     assert (tmp_path / "part" / "history.csv").read_bytes() == full
-    assert (tmp_path / "part" / "best.json").read_bytes() == (
-        tmp_path / "full" / "best.json").read_bytes()
+    a, b = (json.loads((tmp_path / d / "best.json").read_text()) for d in ("part", "full"))
+    # the same network, generation and fitness; only the run id (another run) differs
+    assert a.pop("meta").pop("run_id") != b.pop("meta").pop("run_id")
+    assert a == b
 
 
 def _wait_for_generation(ck: Path, generation: int, proc: subprocess.Popen, limit: float = 120):
@@ -88,7 +90,7 @@ def test_resume_after_kill_9_mid_generation(tmp_path):
     assert main([*args, f"out={tmp_path / 'full'}"]) == 0
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *args, f"out={out}"],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
     _wait_for_generation(out / "checkpoint.json", 2, proc)
     time.sleep(0.2)  # into the next generation
@@ -103,7 +105,7 @@ def test_resume_after_kill_9_mid_generation(tmp_path):
 def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *SMALL, "workers=1",
-                             "generations=50", "steps=400", f"out={out}"], cwd=ROOT,
+                             "generations=50", "steps=400", f"out={out}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for_generation(out / "checkpoint.json", 1, proc)
     proc.send_signal(signal.SIGINT)
@@ -123,6 +125,9 @@ def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path):
     (["resume=/nonexistent/run"], "holds no run"),
 ])
 def test_bad_input_one_line_exit_2(args, message):
+    # as after the README's main command: a finished default run folder exists in the cwd
+    Path("runs/light-seed0").mkdir(parents=True)
+    Path("runs/light-seed0/checkpoint.json").write_text("{}")
     r = _cli(*args, "log=none", timeout=60)
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
@@ -155,11 +160,17 @@ def test_existing_run_is_not_overwritten(tmp_path):
     assert (out / "history.csv").read_bytes() == before
 
 
-def test_help_lists_keys():
+def test_help_lists_keys_with_their_comments():
     r = _cli("task=obstacle", "--help")
     assert r.returncode == 0
-    for key in ("generations: 200", "population: 50", "workers:", "p_delete_neuron"):
-        assert key in r.stdout
+    lines = r.stdout.splitlines()
+    for key, comment in (("generations=200", ""), ("population=50", "target mean population"),
+                         ("workers=0", "one per core"),
+                         ("variation.p_delete_neuron=0.01", "per hidden neuron"),
+                         ("variation.evolve_bias=false", "paper fixes every bias at zero")):
+        line = next((ln for ln in lines if ln.strip().startswith(key)), None)
+        assert line is not None, key
+        assert comment in line, line
 
 
 def test_run_dir_env_independent_of_cwd(tmp_path):

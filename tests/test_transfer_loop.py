@@ -288,7 +288,7 @@ def test_sigint_stops_the_robot_from_another_process() -> None:
     robot = StaticRobot()
     with KheperaEmulator(robot, baud=38400) as emu:
         env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        proc = subprocess.Popen([sys.executable, "-c", CHILD, emu.port], cwd=ROOT, env=env,
+        proc = subprocess.Popen([sys.executable, "-c", CHILD, emu.port], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             ready, _, _ = select.select([proc.stdout], [], [], 15.0)

@@ -52,7 +52,7 @@ def test_sigint_during_run_leaves_robot_stopped(light_run):
     with virtual_khepera("light", seed=1) as (path, sim, emu):
         proc = subprocess.Popen(
             [sys.executable, "-m", "ens3_mj.transfer", "run", f"genome={light_run}",
-             "task=light", f"port={path}", "duration=60"], cwd=ROOT,
+             "task=light", f"port={path}", "duration=60"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         t0 = time.time()
         while len([c for c in emu.commands() if c.startswith("D")]) < 10:
@@ -90,7 +90,7 @@ def test_dead_reckoning_straight_and_turn():
     (["fly"], "unknown command 'fly'"),
 ])
 def test_bad_transfer_input_one_line_exit_2(args, message):
-    r = subprocess.run([sys.executable, "-m", "ens3_mj.transfer", *args], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.transfer", *args],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
@@ -100,7 +100,7 @@ def test_bad_transfer_input_one_line_exit_2(args, message):
 def test_genome_of_other_task_is_refused(light_run):
     r = subprocess.run([sys.executable, "-m", "ens3_mj.transfer", "run",
                         f"genome={light_run}/best.json", "task=obstacle", "port=/dev/null"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "do not match task obstacle" in r.stderr
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
-from ..episode import step_reward
+from ..episode import fitness_weights, step_reward
 from ..errors import UserError, run_cli
 from ..evaluator import Rollout, network_inputs
 from .loop import LoopResult, run_loop
@@ -66,8 +66,7 @@ class GenomeController:
 
 def step_fitness(spec: TaskSpec, motors: np.ndarray, light: np.ndarray) -> np.ndarray:
     """Per-step fitness terms from motor signals (T, 2) and light readings (T, 8), as in sim."""
-    weights = tuple(spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
-    return step_reward(spec.experiment == "light", weights, motors, light)
+    return step_reward(spec.experiment == "light", fitness_weights(spec), motors, light)
 
 
 def dead_reckoning(start: tuple[float, float, float], odometry: np.ndarray) -> np.ndarray:
