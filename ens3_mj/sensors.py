@@ -4,7 +4,7 @@ MuJoCo has no IR-reflection or light sensor, so both are computed here from the 
 `models/khepera.xml` and `mj_ray` / `mj_multiRay`. The same code serves the dm_control task and
 the fast evaluator, which is what makes their readings identical.
 
-Proximity (reference khepera.md section 3, the RoadNarrows white-paper table):
+Proximity (docs/reference/khepera.md section 3, the RoadNarrows white-paper table):
   * each sensor casts a fan of 5 rays at 0, +-20, +-40 degrees about its optical axis, over a
     range of 120 mm; the rays are MuJoCo rangefinders on the chassis (so the robot's own body
     is excluded and the casting runs in C), computed once per control step;

@@ -1,7 +1,7 @@
 """Khepera I/II BIOS serial protocol client on pyserial (8N2, ASCII, one command in flight).
 
-Framing (docs/transfer.md, reference khepera.md section 6): the host writes an upper-case letter,
-optional comma-separated integers and CR; the robot answers the same letter in lower case,
+Framing (docs/transfer.md; docs/reference/khepera.md section 6): the host writes an upper-case
+letter, optional comma-separated integers and CR; the robot answers the same letter in lower case,
 comma-separated values and CR LF, or ``z,<text>`` when it rejects the command. The protocol has
 no checksum or sequence number, so the client defends itself the way existing clients do
 (RoadNarrows, Khepera Simulator, Edinburgh helpers): drain stale input before every command,
