@@ -117,11 +117,11 @@ def _flat(cfg: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
     return items
 
 
-def _value(v: Any, limit: int = 60) -> str:
+def _value(v: Any, limit: int = 80) -> str:
     text = yaml.safe_dump(v, default_flow_style=True, sort_keys=False, width=10**6).strip()
     text = text.removesuffix("\n...").removesuffix("...").strip()
     if len(text) > limit and isinstance(v, list):
-        return f"[{len(v)} entries]"
+        return f"[{len(v)} {'entry' if len(v) == 1 else 'entries'}]"
     return text
 
 

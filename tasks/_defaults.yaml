@@ -2,12 +2,12 @@
 # Override any key on the command line: python -m ens3_mj.evolve task=light seed=3 population=30
 seed: 0                 # master seed: start poses, sensor noise and variation all derive from it
 population: 50          # target mean population size (the population size n(t) fluctuates)
-generations: 50
+generations: 50         # generations to run (each evaluates the whole population once)
 steps: 5000             # control steps per evaluation (one paper "time step" = one control period)
 workers: 0              # evaluation processes; 0 = one per core
 evaluator: pool         # pool (local processes) | ray (a Ray cluster, pip install '.[distributed]')
 ray_address: null       # Ray cluster address for evaluator=ray; null starts a local Ray instance
-out: null               # run directory; default runs/<task>-seed<seed>
+out: null               # run directory; default runs/<task>-seed<seed>, or -2, -3, ... if it exists
 log:
   rrd: true             # write RUN_DIR/recording.rrd (log=none turns logging off)
   spawn: false          # stream to a Rerun viewer started on this machine
@@ -36,10 +36,10 @@ variation:               # ENS3 variation operator V (docs/algorithm.md justifie
   sigma_weight: 0.5      # Gaussian weight step
   p_change_bias: 0.3     # per non-input neuron (only when evolve_bias)
   sigma_bias: 0.5        # Gaussian bias step
-  evolve_bias: true
+  evolve_bias: true      # evolve output and hidden biases (false: every bias stays 0)
   weight_bound: 10.0     # weights clipped to [-10, 10]
-  bias_bound: 10.0
+  bias_bound: 10.0       # biases clipped to [-10, 10]
   new_weight: 3.0        # a new synapse starts at U(-3, 3)
-  max_hidden: 50
+  max_hidden: 50         # no insertion beyond this many hidden neurons
   require_change: true   # redraw a variation pass that left the child unchanged
 schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes

@@ -3,22 +3,22 @@
 defaults:
   - _defaults
   - _self_
-task: light
-experiment: light
-inputs: [proximity, light]
-generations: 50
-terminate_on_collision: false
+task: light             # the task name (tasks/NAME.yaml)
+experiment: light       # light (fitness F2) | obstacle (fitness F1)
+inputs: [proximity, light]  # network inputs: 8 proximity readings, then 8 light readings
+generations: 50         # the paper's light runs
+terminate_on_collision: false  # the episode runs its full length even after a collision
 fitness:
   alpha: 0.1            # M = |M0| + |M1| in [0, 2]: move (see the note below)
   beta: 0.1             # dM = abs(|M0| - |M1|) in [0, 1]: do not turn
   gamma: 1.0            # P_ls = (min light reading - 50) / 450 in [0, 1]: be near the light
   forward_only: false   # true: M = max(M0, 0) + max(M1, 0), pay forward motion only (README)
 arena:
-  size: 1.0
-  wall_height: 0.05
-  wall_thickness: 0.02
-  obstacles: []
-  lamps:
+  size: 1.0             # m, inner side of the walled square
+  wall_height: 0.05     # m
+  wall_thickness: 0.02  # m
+  obstacles: []         # none: the lamp is the only thing in the arena
+  lamps:                # lamps: [x, y] m, bulb height m
     - {pos: [0.0, 0.0], height: 0.04}   # bulb centre 40 mm above the floor, visual only
   min_lamp_distance: 0.25               # start poses at least this far (m) from every lamp
 # Why alpha = beta = 0.1: with unsigned motor outputs, turning on the spot (M0 = -M1) scores as

@@ -3,11 +3,11 @@
 defaults:
   - _defaults
   - _self_
-task: obstacle
-experiment: obstacle
-inputs: [proximity]
-generations: 200
-terminate_on_collision: true
+task: obstacle          # the task name (tasks/NAME.yaml)
+experiment: obstacle    # obstacle (fitness F1) | light (fitness F2)
+inputs: [proximity]     # network inputs: the 8 proximity readings
+generations: 200        # the paper's obstacle runs
+terminate_on_collision: true  # the episode ends at the first collision
 variation:
   evolve_bias: false    # the paper fixes every bias at zero in this experiment
 schedule:
@@ -15,12 +15,12 @@ schedule:
   - {generation: 50, p_delete_neuron: 0.05, p_delete_synapse: 0.08}
 arena:
   size: 1.0             # m, inner side of the walled square
-  wall_height: 0.05
-  wall_thickness: 0.02
+  wall_height: 0.05     # m
+  wall_thickness: 0.02  # m
   obstacles:            # boxes: centre [x, y] m, half-sizes [hx, hy] m, yaw deg; cylinders: radius m
     - {shape: box, pos: [0.22, 0.20], size: [0.10, 0.04], yaw: 30}
     - {shape: box, pos: [-0.25, -0.22], size: [0.05, 0.12], yaw: 0}
     - {shape: cylinder, pos: [-0.22, 0.25], radius: 0.06}
     - {shape: cylinder, pos: [0.28, -0.25], radius: 0.045}
     - {shape: box, pos: [0.0, 0.0], size: [0.06, 0.06], yaw: 45}
-  lamps: []
+  lamps: []             # no lamps: light inputs are not used
