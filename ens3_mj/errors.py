@@ -29,4 +29,9 @@ def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = No
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, as SIGPIPE would
+        from .cli import silence_stdout
+
+        silence_stdout()
+        sys.exit(141)
     sys.exit(code or 0)

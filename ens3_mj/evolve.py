@@ -260,7 +260,8 @@ def main(argv: list[str]) -> int:
         run.provenance["resumed"] = [*run.provenance.get("resumed", []),
                                      runinfo.resumed_entry(argv)]
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
-    emit(runinfo.headline(cfg, run.path, overrides, algo.generation if ck else None,
+    typed = [a for a in argv if not a.startswith(("task=", "resume="))]
+    emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
                           int(cfg["workers"]) or default_workers()))
     run.create(cfg)
     return evolve(cfg, spec, algo, run, history, timing, best)

@@ -198,20 +198,17 @@ def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     """RUN_DIR/summary.png from history.csv: best / mean fitness and network size per
     generation. Returns (path or None, a note for the summary)."""
     from .figures import read_history
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+    try:  # a bare Figure: no pyplot, so the caller's matplotlib backend stays as it was
+        from matplotlib.figure import Figure
     except ImportError:
         return None, ("no summary.png (matplotlib is missing: pip install 'matplotlib>=3.8', "
                       "a dependency of ens3-mj)")
     h = read_history(run_dir)
     if not h:
         return None, "no summary.png (no finished generation)"
-    gen = h["generation"] + 1
-    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
-                               gridspec_kw={"height_ratios": [2, 1]})
+    gen = h["generation"]  # numbered as in history.csv and genomes/gen_NNNN.json
+    fig = Figure(figsize=(7, 6))
+    a, b = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     a.plot(gen, h["best_fitness"], lw=1.5, label="best")
     a.plot(gen, h["mean_fitness"], lw=1, label="mean")
     a.plot(gen, h["median_fitness"], lw=1, ls="--", label="median")
@@ -220,12 +217,15 @@ def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     b.plot(gen, h["best_hidden"], lw=1.5, label="hidden neurons of the best")
     b.plot(gen, h["best_synapses"], lw=1.5, label="synapses of the best")
     b.plot(gen, h["mean_synapses"], lw=1, ls="--", label="synapses, population mean")
-    b.set(xlabel="generation", ylabel="network size")
+    b.set(xlabel="generation (as in history.csv)", ylabel="network size")
+    from matplotlib.ticker import MaxNLocator
+
+    b.xaxis.set_major_locator(MaxNLocator(integer=True))
+    b.yaxis.set_major_locator(MaxNLocator(integer=True))
     b.legend(fontsize=8)
     fig.tight_layout()
     path = Path(run_dir) / "summary.png"
     tmp = path.with_name(".summary.png.tmp")
     fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
     os.replace(tmp, path)
     return path, "summary.png (fitness and network size per generation)"
