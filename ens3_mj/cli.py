@@ -86,6 +86,8 @@ def yaml_comments(path: Path) -> tuple[dict[str, str], str, str]:
         note = _inline_comment(m.group(2)) or " ".join(pending)
         if note:
             comments[key] = note
+            if m.group(2).lstrip().startswith("{"):  # a flow mapping: its keys share the note
+                comments[key + ".*"] = note
         stack.append((indent, m.group(1)))
         pending = []
     return comments, " ".join(header), " ".join(pending)
@@ -141,7 +143,8 @@ def config_help(task: str = "light", prefix: str = "") -> str:
         lines.append(f"  {header}")
     lines.append("")
     for key, value in rows:
-        note = next((c[key] for c, _, _ in parsed if key in c), "")
+        parent = key.rsplit(".", 1)[0] + ".*"
+        note = next((c[k] for c, _, _ in parsed for k in (key, parent) if k in c), "")
         text = f"{key}={value}"
         lines.append(f"  {text:<{width}}  # {note}" if note else f"  {text}")
     notes = [t for _, _, t in parsed if t]

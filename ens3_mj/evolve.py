@@ -2,12 +2,12 @@
 
     python -m ens3_mj.evolve task=obstacle seed=3 generations=100 workers=2 out=runs/obs3
     python -m ens3_mj.evolve resume=runs/obs3            # continue a stopped run
-    python -m ens3_mj.evolve task=light --help           # every key and its default
+    python -m ens3_mj.evolve task=light --help           # every key, its default, its comment
 
 The run directory holds config.yaml (the resolved config), history.csv (deterministic: the
 same seed and config give the same file, whatever the worker count), timing.csv (wall-clock),
 genomes/gen_NNNN.json (the best of every generation), best.json (the best overall),
-checkpoint.json (after every generation, written atomically; JSON, never pickle) and
+checkpoint.json (after every generation, written atomically; JSON, never pickle),
 recording.rrd (Rerun; open it with `rerun RUN_DIR/recording.rrd`) and, at the end,
 summary.png (fitness and network size per generation). config.yaml ends with a `provenance:`
 block (versions, git commit, command line, date, host) that resume ignores; every genome file
@@ -178,7 +178,6 @@ class RunDir:
               "generation": result.generation + 1, "state": state, "history": history,
               "timing": timing, "best": best}
         atomic_write_text(self.checkpoint, json.dumps(ck))
-
 
     def _with_meta(self, genome: Genome, generation: int, fitness: float,
                    task_fitness: float | None = None) -> Genome:
