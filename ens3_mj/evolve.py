@@ -244,24 +244,24 @@ def main(argv: list[str]) -> int:
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
     algo_cfg = ens3_config(cfg)
-    from .evaluator import default_workers
-
     if ck is None:
         algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
-        run.provenance = runinfo.provenance(runinfo.new_run_id(run.path), argv)
     else:
         algo = ENS3.from_state_dict(ck["state"])
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
+    typed = [a for a in argv if not a.startswith(("task=", "resume="))]
+    emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
+                          int(cfg["workers"]) or runinfo.cores()))
+    if ck is None:
+        run.provenance = runinfo.provenance(runinfo.new_run_id(run.path), argv)
+    else:
         run.provenance.setdefault("run_id", run.path.resolve().name)
         run.provenance["resumed"] = [*run.provenance.get("resumed", []),
                                      runinfo.resumed_entry(argv)]
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
-    typed = [a for a in argv if not a.startswith(("task=", "resume="))]
-    emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
-                          int(cfg["workers"]) or default_workers()))
     run.create(cfg)
     return evolve(cfg, spec, algo, run, history, timing, best)
 

@@ -107,6 +107,12 @@ def resumed_entry(argv: list[str] | None = None) -> dict[str, Any]:
 
 # -- what the run prints ---------------------------------------------------------------------
 
+def cores() -> int:
+    """The cores this process may use: what workers=0 uses (as evaluator.default_workers,
+    without importing the evaluator, so the first line comes out quickly)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def headline(cfg: dict[str, Any], out: Path, overrides: list[str], resumed_at: int | None,
              workers: int) -> str:
     """The first line of a run: the folder and the config it runs."""
