@@ -234,6 +234,7 @@ def main(argv: list[str]) -> int:
         ck = run.load_checkpoint()
     else:
         cfg = to_dict(compose(task or "light", overrides))
+        claim = not cfg.get("out")
         out = cfg.get("out") or str(runinfo.default_out(cfg["task"], cfg["seed"]))
         cfg["out"] = out
         run = RunDir(Path(out))
@@ -249,6 +250,9 @@ def main(argv: list[str]) -> int:
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
+        if claim:  # the default folder is taken only now, atomically: no two runs share one
+            run = RunDir(runinfo.claim_default_out(cfg["task"], cfg["seed"]))
+            cfg["out"] = str(run.path)
     else:
         algo = ENS3.from_state_dict(ck["state"])
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
@@ -306,7 +310,7 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                                        per_gen * (generations - algo.generation)))
     except KeyboardInterrupt:
         print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
-              f"python -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
+              f"{runinfo.tool('python')} -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
         return 130
     finally:
         evaluator.close()

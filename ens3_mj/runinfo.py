@@ -40,6 +40,19 @@ def default_out(task: str, seed: int, root: str | os.PathLike[str] = "runs") -> 
     return p
 
 
+def claim_default_out(task: str, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
+    """Create and return the default folder (`default_out`); mkdir is atomic, so a run started
+    at the same moment gets the next name instead of sharing the folder."""
+    Path(root).mkdir(parents=True, exist_ok=True)
+    while True:
+        path = default_out(task, seed, root)
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+
+
 # -- provenance -------------------------------------------------------------------------------
 
 def _version(dist: str) -> str:
@@ -163,7 +176,7 @@ def _shown(path: Path) -> str:
     return shlex.quote(str(p))
 
 
-def _tool(name: str) -> str:
+def tool(name: str) -> str:
     """How to call a tool of this environment: this Python, or the binary beside it (the
     venv's `rerun`), relative to the current folder when it lies below it."""
     exe = Path(sys.executable)
@@ -178,7 +191,7 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
                  wall_s: float, recording: Path | None, plot_note: str) -> str:
     """The end-of-run summary: best, where everything is, what to run next."""
     run = _shown(out)
-    py = _tool("python")
+    py = tool("python")
     g = int(best["generation"])
     row = next((r for r in history if int(r["generation"]) == g), None)
     size = f" ({row['best_hidden']} hidden / {row['best_synapses']} synapses)" if row else ""
@@ -191,7 +204,7 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
         "next:",
     ]
     if recording is not None:
-        lines.append(f"  open the recording:   {_tool('rerun')} {_shown(recording)}")
+        lines.append(f"  open the recording:   {tool('rerun')} {_shown(recording)}")
     lines += [
         f"  replay the best:      {py} -m ens3_mj.replay {run} starts=5",
         f"  check on a (virtual) Khepera: {py} -m ens3_mj.transfer check "

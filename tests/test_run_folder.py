@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
+import ens3_mj
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.evolve import RunDir, main
 
@@ -50,6 +51,20 @@ def test_default_folder_is_never_reused(capsys):
     assert cfg["fitness"]["gamma"] == 2 and cfg["out"] == "runs/light-seed0-3"
     assert sorted(p.name for p in Path("runs").iterdir()) == [
         "light-seed0", "light-seed0-2", "light-seed0-3"]
+
+
+def test_runs_started_together_get_a_folder_each():
+    Path("runs/light-seed0").mkdir(parents=True)  # an earlier run, or a folder made by hand
+    procs = [subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *TINY, "generations=1"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e for _, e in outs]
+    named = sorted(o.splitlines()[0].split("run folder ")[1].split()[0] for o, _ in outs)
+    assert named == ["runs/light-seed0-2", "runs/light-seed0-3"]
+    ids = {yaml.safe_load(Path(d, "config.yaml").read_text())["provenance"]["run_id"]
+           for d in named}
+    assert len(ids) == 2 and not any(Path("runs/light-seed0").iterdir())
 
 
 def test_run_prints_its_config_first_then_progress_and_a_summary_with_next_commands():
@@ -101,7 +116,7 @@ def test_provenance_genome_meta_and_file_modes(tmp_path):
     prov = yaml.safe_load((out / "config.yaml").read_text())["provenance"]
     from importlib.metadata import version
 
-    assert prov["ens3_mj"] == "0.1.0" and prov["mujoco"] == mujoco.__version__
+    assert prov["ens3_mj"] == ens3_mj.__version__ and prov["mujoco"] == mujoco.__version__
     assert prov["numpy"] == np.__version__ and prov["dm_control"] == version("dm-control")
     assert prov["python"] == ".".join(map(str, sys.version_info[:3]))
     assert prov["host"] and prov["date"].startswith(time.strftime("%Y-", time.gmtime()))
