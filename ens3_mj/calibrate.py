@@ -6,11 +6,11 @@
     python -m ens3_mj.calibrate sensor=light plot=docs/calibration_light.png
     python -m ens3_mj.calibrate sensor=light geometry=overhead   # lamp straight above the robot
 
-so anyone can put the model next to the measured curves (data/khepera2_ir_measured.json) and
-the Khepera manual's tables (reference khepera.md 3). `robots=N` draws N robots (episode
-seeds 0..N-1, per-sensor gains and floors of robot.ir_model) and reads each of their 8 sensors
-facing a flat wall along its own axis at 0..90 mm, noise on; the CSV gives the 5th, 50th and
-95th percentile over the N x 8 readings at each distance.
+so anyone can put the model next to the measured curves (data/khepera2_ir_measured.json)
+and the Khepera manual's tables (docs/reference/khepera.md, section 3). `robots=N` draws N
+robots (episode seeds 0..N-1, per-sensor gains and floors of robot.ir_model) and reads each of
+their 8 sensors facing a flat wall along its own axis at 0..90 mm, noise on; the CSV gives the
+5th, 50th and 95th percentile over the N x 8 readings at each distance.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import sys
 import mujoco
 import numpy as np
 
+from .cli import print_help, wants_help
 from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
@@ -163,7 +164,11 @@ def proximity_panel(ax, robots: int = 200) -> None:
 
 def plot(path: str, robots: int = 200) -> None:
     """Both sensors next to their data (proximity: `proximity_panel`)."""
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        raise UserError("plot= needs matplotlib, which is not installed; install it with "
+                        "pip install 'matplotlib>=3.8' (or reinstall: pip install -e .)") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -210,15 +215,15 @@ def print_band(robots: int, ir_model: str | None = None) -> None:
 
 def main(argv: list[str]) -> int:
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
+    if wants_help(argv):
+        return print_help(__doc__, "light", prefix="robot.", heading=(
+            "The sensor model takes the robot settings of task=light:"))
     unknown = [a for a in argv
                if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot", "geometry",
                                                              *PROX_KEYS)]
-    if unknown or "--help" in argv:
-        if "--help" in argv:
-            print(__doc__)
-            return 0
+    if unknown:
         raise UserError(f"unknown argument {unknown[0]!r}; use sensor=proximity|light [plot=PNG]"
-                        " [robots=N] [ir_model=NAME]")
+                        " [robots=N] [ir_model=NAME] [geometry=overhead]")
     robots, ir_model = _proximity_options(opts)
     if "plot" in opts:
         plot(opts["plot"], robots or 200)

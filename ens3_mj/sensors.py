@@ -10,10 +10,10 @@ chassis, so the robot's own body is excluded and the casting runs in C, once per
     at d gives w(phi) * R(d), R fitted to 24 measured Khepera II curves (ens3_mj.irdata),
     w(phi) = cos(1.5 phi); the strongest ray counts; then the episode's per-sensor gain and
     floor (drawn from the measured spread) and per-reading noise, rounded, clipped 0..1023;
-  * roadnarrows (the earlier default, reference khepera.md section 3): the same fan over
+  * roadnarrows (the earlier default, docs/reference/khepera.md section 3): the same fan over
     120 mm through the RoadNarrows default table (1023 at <= 8 mm ... 80 at 100 mm, tapering
     to 0 at 120 mm), multiplicative uniform +-10 % and a uniform 0..10 noise floor;
-  * ksim (the paper's simulator, khepera.md 5.1): 3 rays x 5 samples, the sum of the rays'
+  * ksim (the paper's simulator; docs/sensors.md): 3 rays x 5 samples, the sum of the rays'
     values, <7 -> Rnd(7), +-10 %; 9 casts per sensor, 58 mm range.
 Ambient light (manual's 50 W lamp table, same section; docs/light.md has the derivation):
   * each lamp darkens the 500 "dark" reading by D(d) * a: D is the table's 500 - reading,

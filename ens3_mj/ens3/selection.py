@@ -92,7 +92,7 @@ def select_nerd(
     pressure: float = 1.0,
     preserved: int = 1,
 ) -> list[tuple[int, bool]]:
-    """NERD's PoissonDistributionRanking (docs: /work/shared/reference/ens3.md section 1.4),
+    """NERD's PoissonDistributionRanking (docs/reference/ens3.md section 1.4),
     for comparison with `select`: the best `preserved` parents carried over unmutated;
     fitness shifted to >= 0 and divided by the best, f_i in [0, 1]; soft-max shares
     o_i = exp(-pressure (1 - f_i) / var(f)) / sum; k_i ~ Poisson(z o_i), z = max(1, D - P);

@@ -46,7 +46,7 @@ _KINDS: dict[str, str] = {
     "chain": "choice",
 }
 #: Operator chains: ours (the per-element rates of VariationParams) and NERD's, with NERD's
-#: default rates (/work/shared/reference/ens3.md section 1.3), for comparison.
+#: default rates (docs/reference/ens3.md section 1.3), for comparison.
 CHAINS = ("ens3mj", "nerd")
 #: NERD's ENS3 chain defaults: (trials, probability per trial) of each structural operator,
 #: new synapse weights U(-10, 10) (inserted at 0, then InitSynapses), new biases U(-2, 2),
