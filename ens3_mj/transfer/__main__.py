@@ -4,22 +4,28 @@
         port=/dev/ttyUSB0 baud=38400 duration=60
     python -m ens3_mj.transfer check genome=runs/light-seed0/best.json task=light \
         port=virtual seed=3 duration=30
+    python -m ens3_mj.transfer run --help        # every key, its default, the exit codes
 
 `run` drives the robot with the same sensor scaling, network and motor mapping as in
-simulation and records sensors, motors and the odometry path to Rerun (out=FILE.rrd); the
-robot is always sent D,0,0 at the end (normal end, Ctrl-C, timeout, serial error, exception).
-`check` runs the genome in simulation and on the robot from matching starts and reports the
-gap as JSON (and in Rerun): fitness ratio robot/sim (fitness computed the same way from the
-robot's own readings and commands), path divergence (odometry against the simulated path),
-collisions or saturated front sensors. `port=virtual` starts a virtual Khepera on a
+simulation and records sensors, motors and the odometry path to Rerun (out=FILE.rrd).
+`check` runs the genome in simulation and on the robot from matching starts and prints the
+gap with a verdict line (format=json for scripts): fitness ratio robot/sim (fitness computed
+the same way from the robot's own readings and commands), path divergence (odometry against
+the simulated path), saturated front sensors. `port=virtual` starts a virtual Khepera on a
 pseudo-terminal at the simulation's start pose (see ens3_mj.transfer.virtual).
+
+Every way out (normal end, Ctrl-C, SIGTERM/SIGHUP/SIGQUIT, a serial fault, a broken genome, a
+bug) sends the robot D,0,0 and ends with one stderr line and a documented exit code.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -29,18 +35,59 @@ from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
 from ..episode import step_reward
-from ..errors import UserError, run_cli
+from ..errors import UserError
 from ..evaluator import Rollout, network_inputs
-from .loop import LoopResult, run_loop
-from .protocol import KheperaClient
-from .serial_robot import SerialRobot
-from .virtual import number, parse_kv, virtual_khepera
+from .cli import (
+    EXIT_NO_TRANSFER,
+    EXIT_OK,
+    Session,
+    choice,
+    finite,
+    integer,
+    render_help,
+    run_command,
+    say,
+    wants_help,
+)
+from .loop import LoopResult, StepRecord, run_loop, stopping
+from .protocol import MAX_SPEED, SUPPORTED_BAUDS, KheperaClient
+from .serial_robot import NonFiniteOutput, SerialRobot
+from .virtual import parse_kv, virtual_khepera
 
 KEYS = {"genome", "task", "port", "baud", "duration", "max_speed", "out", "seed", "timeout",
-        "time_scale"}
+        "time_scale", "format", "progress", "min_ratio"}
+# key -> (default, one line); `--help` prints these, a test checks every key has one
+HELP: dict[str, tuple[str, str]] = {
+    "genome": ("required", "genome JSON file, or a run folder (its best.json is used)"),
+    "task": ("light", "task the genome was evolved for (tasks/NAME.yaml): inputs, period, "
+                      "fitness"),
+    "port": ("required", "serial device (/dev/ttyUSB0), a pyserial URL (spy://...), or "
+                         "'virtual' for a simulated Khepera on a pty"),
+    "baud": ("38400", "baud rate of the robot's mode switch: 9600, 19200, 38400, 57600, 115200"),
+    "duration": ("run 60, check 30", "seconds to drive: finite, at least one control period, "
+                                     "at most 3600"),
+    "max_speed": ("the task's robot.max_speed", "wheel speed for a network output of 1, in "
+                                                "pulses/10 ms (0 < v <= 127)"),
+    "timeout": ("0.3", "seconds to wait for each reply; 4 attempts before a robot timeout "
+                       "(0 < t <= 10)"),
+    "seed": ("0", "start pose of the simulation (check) and of port=virtual (0..2**31-1)"),
+    "time_scale": ("1", "port=virtual only: simulated seconds per real second (0 < s <= 10)"),
+    "out": ("none", "write a Rerun recording FILE.rrd (sensors, motors, paths) at the end"),
+    "format": ("text", "text (for people) or json (for scripts, on stdout)"),
+    "progress": ("auto", "a progress line on stderr every 5 s: auto (when stderr is a "
+                         "terminal), true, false"),
+    "min_ratio": ("0.9", "check only: the verdict 'transfers' needs fitness ratio robot/sim "
+                         ">= this"),
+}
+ONLY_CHECK = {"min_ratio"}
+VIRTUAL_ONLY = {"run": {"seed", "time_scale"}, "check": {"time_scale"}}
+MAX_DURATION_S = 3600.0  # one battery; also the virtual Khepera's simulated horizon
+PROGRESS_EVERY_S = 5.0
+STOP_DEADLINE_S = 2.0  # how long the final D,0,0 is resent on silence or noise
 MM_PER_PULSE = 1.0 / 12.0
 AXLE_MM = 52.0
 SATURATED = 1000  # a proximity reading this high means touching (the sensor saturates <= 10 mm)
+MOTORS = 2
 
 
 class GenomeController:
@@ -57,7 +104,11 @@ class GenomeController:
     def __call__(self, proximity: np.ndarray, light: np.ndarray) -> tuple[int, int]:
         if len(light) == 0:
             light = np.full(8, 500.0)
-        m = np.clip(self.net.step(network_inputs(self.spec, proximity, light)), -1.0, 1.0).copy()
+        raw = self.net.step(network_inputs(self.spec, proximity, light))
+        if not np.all(np.isfinite(raw)):
+            raise NonFiniteOutput(f"the genome's network output {raw.tolist()} is not finite "
+                                  f"at step {len(self.motors)}")
+        m = np.clip(raw, -1.0, 1.0).copy()
         self.motors.append(m)
         self.light.append(np.asarray(light, dtype=float))
         speeds = np.rint(m * self.max_speed)
@@ -84,6 +135,32 @@ def dead_reckoning(start: tuple[float, float, float], odometry: np.ndarray) -> n
     return np.array(out)
 
 
+# -- input --------------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Options:
+    """Every key of a run or check, checked before the robot (or the simulation) starts."""
+
+    command: str
+    genome: Genome
+    spec: TaskSpec
+    port: str
+    baud: int
+    duration: float
+    max_speed: float
+    timeout: float
+    seed: int
+    time_scale: float
+    out: Path | None
+    format: str
+    progress: bool
+    min_ratio: float
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.spec.robot.control_period))
+
+
 def _load_genome(opts: dict[str, str]) -> Genome:
     if "genome" not in opts:
         raise UserError("genome=PATH is required (e.g. genome=runs/light-seed0/best.json)")
@@ -97,21 +174,113 @@ def _load_genome(opts: dict[str, str]) -> Genome:
 
 def _spec_for(genome: Genome, opts: dict[str, str]) -> TaskSpec:
     spec = load_spec(opts.get("task", "light"))
+    if len(genome.outputs) != MOTORS:
+        raise UserError(f"the genome has {len(genome.outputs)} output(s) {genome.outputs[:4]} "
+                        f"but a Khepera has {MOTORS} motors; give a genome evolved with the "
+                        "two outputs motor_left, motor_right")
     if list(genome.inputs) != spec.input_labels:
-        raise UserError(f"the genome's inputs {genome.inputs[:3]}... do not match task "
-                        f"{spec.name}'s inputs {spec.input_labels[:3]}...; pick the task it "
-                        "was evolved for")
+        raise UserError(f"the genome's {len(genome.inputs)} inputs {genome.inputs[:3]}... do "
+                        f"not match task {spec.name}'s {len(spec.input_labels)} inputs "
+                        f"{spec.input_labels[:3]}...; pick the task it was evolved for")
     return spec
 
 
+def check_outputs(genome: Genome, spec: TaskSpec, steps: int = 50) -> None:
+    """Refuse, before the robot moves, a genome whose network gives NaN/inf on plain inputs
+    (finite but huge weights): a robot cannot be driven by it."""
+    net = Network(genome)
+    n = len(spec.input_labels)
+    rng = np.random.default_rng(0)
+    for x in (np.zeros(n), np.full(n, 0.5), np.ones(n), None):
+        net.reset()
+        for _ in range(steps):
+            out = net.step(rng.uniform(0.0, 1.0, n) if x is None else x)
+            if not np.all(np.isfinite(out)):
+                raise UserError(f"the genome's network outputs {out.tolist()} on test inputs "
+                                "(weights or biases too large); it cannot drive a robot, pick "
+                                "another genome")
+
+
+def parse_options(command: str, opts: dict[str, str]) -> Options:
+    """Check every key (cheap ones first, then the genome): any problem is one UserError."""
+    if command != "check":
+        for key in ONLY_CHECK & opts.keys():
+            raise UserError(f"{key} only applies to transfer check; drop it")
+    port = opts.get("port", "")
+    if not port:
+        raise UserError("port=DEVICE is required (e.g. port=/dev/ttyUSB0, or port=virtual)")
+    if port != "virtual":
+        for key in sorted(VIRTUAL_ONLY[command] & opts.keys()):
+            raise UserError(f"{key} only applies to port=virtual (a simulated Khepera); drop "
+                            "it for a real robot")
+    baud = integer(opts, "baud", 38400, 1, 10**7)
+    if baud not in SUPPORTED_BAUDS:
+        raise UserError(f"baud={baud} is not a Khepera baud rate; use one of "
+                        f"{', '.join(map(str, SUPPORTED_BAUDS))}")
+    duration = finite(opts, "duration", 60.0 if command == "run" else 30.0, 0.0,
+                      MAX_DURATION_S, lo_open=True)
+    timeout = finite(opts, "timeout", 0.3, 0.0, 10.0, lo_open=True)
+    time_scale = finite(opts, "time_scale", 1.0, 0.0, 10.0, lo_open=True)
+    seed = integer(opts, "seed", 0, 0, 2**31 - 1)
+    fmt = choice(opts, "format", "text", ("text", "json"))
+    progress = choice(opts, "progress", "auto", ("auto", "true", "false"))
+    min_ratio = finite(opts, "min_ratio", 0.9, 0.0, 10.0)
+    out = None
+    if opts.get("out"):
+        out = Path(opts["out"])
+        if out.suffix != ".rrd":
+            raise UserError(f"out={out} must end in .rrd (a Rerun recording)")
+        if out.is_dir() or not out.parent.is_dir():
+            raise UserError(f"out={out}: {out.parent} must be an existing folder and {out.name} "
+                            "not a folder; create the folder first")
+        if not os.access(out.parent, os.W_OK):
+            raise UserError(f"out={out}: the folder {out.parent} is not writable")
+    genome = _load_genome(opts)
+    spec = _spec_for(genome, opts)
+    period = spec.robot.control_period
+    if duration < period - 1e-9:
+        raise UserError(f"duration={duration:g} s is shorter than one control period "
+                        f"({period:g} s); give e.g. duration=30")
+    max_speed = finite(opts, "max_speed", spec.robot.max_speed, 0.0, MAX_SPEED, lo_open=True)
+    check_outputs(genome, spec)
+    show = {"true": True, "false": False}.get(progress)
+    if show is None:
+        show = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    return Options(command, genome, spec, port, baud, duration, max_speed, timeout, seed,
+                   time_scale, out, fmt, show, min_ratio)
+
+
+# -- driving -----------------------------------------------------------------------------------
+
+class Progress:
+    """Updates the session on every step; every PROGRESS_EVERY_S prints one stderr line."""
+
+    def __init__(self, session: Session, label: str, total_s: float, steps: int,
+                 show: bool) -> None:
+        self.session, self.label, self.total, self.steps, self.show = (
+            session, label, total_s, steps, show)
+        self.next_t = PROGRESS_EVERY_S
+        self.overruns = 0
+
+    def __call__(self, rec: StepRecord) -> None:
+        self.session.step = rec.step + 1
+        self.session.elapsed_s = rec.t
+        self.overruns += int(rec.overrun)
+        if self.show and rec.t >= self.next_t:
+            self.next_t += PROGRESS_EVERY_S
+            say(f"{self.label}: robot {rec.t:.1f}/{self.total:g} s (step {rec.step + 1}/"
+                f"{self.steps})", sys.stderr)
+
+
 def drive(robot, genome: Genome, spec: TaskSpec, duration: float, max_speed: float,
-          ) -> tuple[LoopResult, GenomeController]:
+          on_step=None) -> tuple[LoopResult, GenomeController]:
     """Run the genome on `robot` for `duration` s at the task's control period."""
     controller = GenomeController(genome, spec, max_speed)
-    robot.set_odometry(0, 0)
+    with stopping(robot):
+        robot.set_odometry(0, 0)
     result = run_loop(robot, controller, spec.robot.control_period, duration_s=duration,
                       read_light=spec.uses_light, max_speed=int(math.ceil(max_speed)),
-                      read_odometry=True)
+                      read_odometry=True, on_step=on_step)
     return result, controller
 
 
@@ -137,78 +306,120 @@ def _summary(spec: TaskSpec, result: LoopResult, controller: GenomeController) -
             "max_busy_s": round(result.max_busy_s, 4)}
 
 
-def _open_robot(opts: dict[str, str], spec: TaskSpec, seed: int, stack):
-    port = opts.get("port")
-    if not port:
-        raise UserError("port=DEVICE is required (e.g. port=/dev/ttyUSB0, or port=virtual)")
-    baud = int(number(opts, "baud", 38400, int))
-    virtual = None
-    if port == "virtual":
-        path, sim, emu = stack.enter_context(virtual_khepera(
-            spec.name, seed=seed, baud=baud, time_scale=number(opts, "time_scale", 1.0)))
-        port, virtual = path, sim
-    client = stack.enter_context(KheperaClient(port, baud=baud,
-                                               timeout=number(opts, "timeout", 0.3)))
-    return SerialRobot(client), virtual
+@contextlib.contextmanager
+def _open_robot(o: Options, session: Session):
+    """The SerialRobot on `o.port` (for port=virtual, a virtual Khepera started here first)."""
+    with contextlib.ExitStack() as stack:
+        virtual = None
+        port = o.port
+        if port == "virtual":
+            path, sim, _ = stack.enter_context(virtual_khepera(
+                o.spec.name, seed=o.seed, baud=o.baud, time_scale=o.time_scale))
+            port, virtual = path, sim
+        client = stack.enter_context(KheperaClient(port, baud=o.baud, timeout=o.timeout))
+        session.port = port
+        session.robot = SerialRobot(client, stop_deadline_s=STOP_DEADLINE_S)
+        yield session.robot, virtual
 
 
-def _record(out: str | None, spec: TaskSpec, name: str, result: LoopResult,
+def _record(out: Path | None, spec: TaskSpec, name: str, result: LoopResult,
             controller: GenomeController, path: np.ndarray, sim_path: np.ndarray | None) -> None:
-    if not out:
+    """Write the recording to a temporary name and move it in place: never half a file."""
+    if out is None:
         return
     import rerun as rr
 
+    part = out.with_name(f".{out.name}.{os.getpid()}.part")
     rec = rr.RecordingStream("ens3-mj-transfer", recording_id=name)
-    rec.save(out)
-    steps = np.arange(result.steps)
-    prox = np.array([r.proximity for r in result.records], dtype=float).reshape(-1, 8)
-    motors = np.array(controller.motors).reshape(-1, 2)
-    idx = [rr.TimeColumn("step", sequence=steps)]
-    rec.send_columns("robot/proximity", indexes=idx, columns=rr.Scalars.columns(scalars=prox))
-    rec.send_columns("robot/motors", indexes=idx, columns=rr.Scalars.columns(scalars=motors))
-    if spec.uses_light:
-        light = np.array(controller.light).reshape(-1, 8)
-        rec.send_columns("robot/light", indexes=idx, columns=rr.Scalars.columns(scalars=light))
-    rec.log("arena/odometry_path", rr.LineStrips2D([path[:, :2]], colors=[(220, 60, 60)]),
-            static=True)
-    if sim_path is not None:
-        rec.log("arena/sim_path", rr.LineStrips2D([sim_path[:, :2]], colors=[(60, 60, 220)]),
+    rec.save(str(part))
+    try:
+        steps = np.arange(result.steps)
+        prox = np.array([r.proximity for r in result.records], dtype=float).reshape(-1, 8)
+        motors = np.array(controller.motors).reshape(-1, 2)
+        idx = [rr.TimeColumn("step", sequence=steps)]
+        rec.send_columns("robot/proximity", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=prox))
+        rec.send_columns("robot/motors", indexes=idx, columns=rr.Scalars.columns(scalars=motors))
+        if spec.uses_light:
+            light = np.array(controller.light).reshape(-1, 8)
+            rec.send_columns("robot/light", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=light))
+        rec.log("arena/odometry_path", rr.LineStrips2D([path[:, :2]], colors=[(220, 60, 60)]),
                 static=True)
-    rec.flush()
-    rec.disconnect()
+        if sim_path is not None:
+            rec.log("arena/sim_path", rr.LineStrips2D([sim_path[:, :2]],
+                                                      colors=[(60, 60, 220)]), static=True)
+        rec.flush()
+        rec.disconnect()
+        os.replace(part, out)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            part.unlink()
 
 
-def cmd_run(opts: dict[str, str]) -> int:
-    import contextlib
+def _json_safe(x: Any) -> Any:
+    """NaN/inf become null: strict JSON for scripts."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
-    genome = _load_genome(opts)
-    spec = _spec_for(genome, opts)
-    duration = number(opts, "duration", 60.0)
-    max_speed = number(opts, "max_speed", spec.robot.max_speed)
-    with contextlib.ExitStack() as stack:
-        robot, _ = _open_robot(opts, spec, int(number(opts, "seed", 0, int)), stack)
-        result, controller = drive(robot, genome, spec, duration, max_speed)
+
+def cmd_run(opts: dict[str, str], session: Session | None = None) -> dict[str, Any]:
+    """Drive the robot; the summary of the run (steps, fitness from its readings, overruns)."""
+    session = Session() if session is None else session
+    o = parse_options("run", opts)
+    progress = Progress(session, "transfer run", o.duration, o.steps, o.progress)
+    with _open_robot(o, session) as (robot, _):
+        session.phase, session.duration_s, session.steps = "driving", o.duration, o.steps
+        result, controller = drive(robot, o.genome, o.spec, o.duration, o.max_speed, progress)
+    session.phase = "finishing"
     odo = np.array([r.odometry for r in result.records], dtype=float).reshape(-1, 2)
     path = dead_reckoning((0.0, 0.0, 0.0), odo) if len(odo) else np.zeros((1, 3))
-    _record(opts.get("out"), spec, "run", result, controller, path, None)
-    print(json.dumps(_summary(spec, result, controller)))
-    return 0
+    _record(o.out, o.spec, "run", result, controller, path, None)
+    summary = _summary(o.spec, result, controller)
+    summary.update(task=o.spec.name, duration_s=o.duration, port=o.port, baud=o.baud,
+                   out=str(o.out) if o.out else None)
+    return summary
 
 
-def cmd_check(opts: dict[str, str]) -> dict[str, Any]:
-    import contextlib
+def verdict(report: dict[str, Any], min_ratio: float) -> tuple[bool, str]:
+    """Does the genome transfer? The fitness ratio decides; path divergence is shown beside."""
+    ratio, div = report["fitness_ratio"], report["path_divergence_m"]["mean"] * 1000
+    if not math.isfinite(ratio) or report["sim"]["fitness"] <= 0:
+        return False, (f"does not transfer (the simulated fitness is {report['sim']['fitness']:g}"
+                       f", so the fitness ratio says nothing; path divergence {div:.0f} mm)")
+    ok = ratio >= min_ratio
+    return ok, (f"{'transfers' if ok else 'does not transfer'} (fitness ratio {ratio:.2f} "
+                f"{'>=' if ok else '<'} {min_ratio:g}, path divergence {div:.0f} mm)")
 
-    genome = _load_genome(opts)
-    spec = _spec_for(genome, opts)
-    seed = int(number(opts, "seed", 0, int))
-    duration = number(opts, "duration", 30.0)
-    max_speed = number(opts, "max_speed", spec.robot.max_speed)
-    steps = int(round(duration / spec.robot.control_period))
+
+def cmd_check(opts: dict[str, str], session: Session | None = None) -> dict[str, Any]:
+    """Run the genome in simulation, then on the robot, from matching starts; the gap report."""
+    session = Session() if session is None else session
+    o = parse_options("check", opts)
+    spec, genome, seed, duration, steps = o.spec, o.genome, o.seed, o.duration, o.steps
     sim_spec = dataclasses.replace(spec, steps=steps)
+    session.phase = "simulating"
+    if o.progress:
+        say(f"transfer check: simulation, {duration:g} s ({steps} steps) from seed {seed}",
+            sys.stderr)
     sim = Rollout(sim_spec).run(genome, seed, trace=True)
-    with contextlib.ExitStack() as stack:
-        robot, virtual = _open_robot(opts, spec, seed, stack)
-        result, controller = drive(robot, genome, spec, duration, max_speed)
+    motors = np.asarray(sim.trace.get("motors", np.zeros((0, 2))), dtype=float)
+    if getattr(sim, "failed", False) or not np.all(np.isfinite(motors)):
+        raise NonFiniteOutput("the genome's rollout failed in simulation (non-finite outputs or "
+                              "an unstable simulation)")
+    if o.progress:
+        say(f"transfer check: simulation done (fitness {sim.fitness:.4g}); now the robot on "
+            f"{o.port}, {duration:g} s", sys.stderr)
+    progress = Progress(session, "transfer check", duration, steps, o.progress)
+    with _open_robot(o, session) as (robot, virtual):
+        session.phase, session.duration_s, session.steps = "driving", duration, steps
+        result, controller = drive(robot, genome, spec, duration, o.max_speed, progress)
+    session.phase = "finishing"
     summary = _summary(sim_spec, result, controller)
     odo = np.array([r.odometry for r in result.records], dtype=float).reshape(-1, 2)
     path = dead_reckoning(sim.start_pose, odo)
@@ -224,7 +435,7 @@ def cmd_check(opts: dict[str, str]) -> dict[str, Any]:
         "robot": summary,
         "fitness_ratio": summary["fitness"] / sim_fit if sim_fit else math.nan,
         "path_divergence_m": {"mean": float(gap.mean()), "final": float(gap[-1])},
-        "link": {"port": opts.get("port"), "baud": int(number(opts, "baud", 38400, int))},
+        "link": {"port": o.port, "baud": o.baud},
     }
     if virtual is not None:
         true = np.array(virtual.path)
@@ -232,23 +443,96 @@ def cmd_check(opts: dict[str, str]) -> dict[str, Any]:
         report["virtual"] = {"collisions": virtual.collisions,
                              "odometry_error_m": float(np.linalg.norm(
                                  true[m - 1, :2] - path[m - 1, :2]))}
-    _record(opts.get("out"), spec, "check", result, controller, path, sim.trace["pose"])
+    ok, text = verdict(report, o.min_ratio)
+    report["verdict"] = {"transfers": ok, "min_ratio": o.min_ratio, "text": text}
+    _record(o.out, spec, "check", result, controller, path, sim.trace["pose"])
     return report
 
 
-def main(argv: list[str]) -> int:
+# -- output ------------------------------------------------------------------------------------
+
+def _mm(m: float) -> str:
+    return f"{m * 1000:.0f} mm"
+
+
+def run_text(s: dict[str, Any]) -> str:
+    lines = [f"run: task {s['task']}, {s['duration_s']:g} s on {s['port']} ({s['baud']} baud), "
+             "robot stopped",
+             f"robot: fitness {s['fitness']:.4g} (from its own readings), {s['steps']} steps, "
+             f"{s['overruns']} overruns (max busy {s['max_busy_s'] * 1000:.0f} ms), "
+             f"{s['saturated_front_steps']} saturated front steps"]
+    if s.get("out"):
+        lines.append(f"recording: {s['out']} (open with: rerun {s['out']})")
+    return "\n".join(lines)
+
+
+def check_text(r: dict[str, Any]) -> str:
+    sim, rob, div = r["sim"], r["robot"], r["path_divergence_m"]
+    ratio = r["fitness_ratio"]
+    lines = [
+        f"check: task {r['task']}, seed {r['seed']}, {r['duration_s']:g} s ({r['steps']} steps)"
+        f", port {r['link']['port']} ({r['link']['baud']} baud)",
+        f"simulation: fitness {sim['fitness']:.4g} (contact rule {sim['fitness_contact_rule']:.4g}"
+        f"), {sim['saturated_front_steps']} saturated front steps",
+        f"robot:      fitness {rob['fitness']:.4g}, {rob['steps']} steps, {rob['overruns']} "
+        f"overruns (max busy {rob['max_busy_s'] * 1000:.0f} ms), {rob['saturated_front_steps']} "
+        "saturated front steps",
+        f"fitness ratio robot/sim: {ratio:.3f}" if math.isfinite(ratio)
+        else "fitness ratio robot/sim: undefined (simulated fitness 0)",
+        f"path divergence: mean {_mm(div['mean'])}, final {_mm(div['final'])}",
+    ]
+    if "virtual" in r:
+        v = r["virtual"]
+        lines.append(f"virtual Khepera: {v['collisions']} collision steps, odometry error "
+                     f"{_mm(v['odometry_error_m'])}")
+    lines.append(f"verdict: {r['verdict']['text']}")
+    return "\n".join(lines)
+
+
+def help_text(command: str | None) -> str:
+    if command is None:
+        keys = HELP
+        usage = "python -m ens3_mj.transfer {run,check} key=value ...  (run --help, check --help)"
+        about = __doc__ + "\nkeys marked 'check only' or 'port=virtual only' are refused elsewhere."
+    elif command == "run":
+        keys = {k: v for k, v in HELP.items() if k not in ONLY_CHECK}
+        keys["duration"] = ("60", HELP["duration"][1])
+        usage = "python -m ens3_mj.transfer run genome=PATH port=DEVICE [key=value ...]"
+        about = ("Drive a Khepera (or port=virtual) with an evolved genome for `duration` s and "
+                 "print a summary\n(format=json for scripts). The robot is sent D,0,0 on every "
+                 "way out.")
+    else:
+        keys = dict(HELP)
+        keys["duration"] = ("30", HELP["duration"][1])
+        usage = "python -m ens3_mj.transfer check genome=PATH port=DEVICE [key=value ...]"
+        about = ("Run the genome in simulation, then on the robot from the same start, and "
+                 "print the gap:\nfitness ratio robot/sim, path divergence, saturated sensors, "
+                 "and a verdict line\n(exit 0: transfers, 1: does not). format=json prints the "
+                 "report as JSON.")
+    return render_help(usage, about, keys)
+
+
+def main(argv: list[str], session: Session | None = None) -> int:
+    session = Session() if session is None else session
     if not argv or argv[0] in ("-h", "--help", "help"):
-        print(__doc__)
-        return 0
+        say(help_text(None))
+        return EXIT_OK
     command, rest = argv[0], argv[1:]
+    if command not in ("run", "check"):
+        raise UserError(f"unknown command {command!r}; use run or check (or --help)")
+    if wants_help(rest):
+        say(help_text(command))
+        return EXIT_OK
     opts = parse_kv(rest, KEYS, "e.g. genome=best.json task=light port=/dev/ttyUSB0")
+    json_out = opts.get("format") == "json"
     if command == "run":
-        return cmd_run(opts)
-    if command == "check":
-        print(json.dumps(cmd_check(opts), indent=2))
-        return 0
-    raise UserError(f"unknown command {command!r}; use run or check")
+        summary = cmd_run(opts, session)
+        say(json.dumps(_json_safe(summary)) if json_out else run_text(summary))
+        return EXIT_OK
+    report = cmd_check(opts, session)
+    say(json.dumps(_json_safe(report), indent=2) if json_out else check_text(report))
+    return EXIT_OK if report["verdict"]["transfers"] else EXIT_NO_TRANSFER
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    sys.exit(run_command(main, sys.argv[1:]))

@@ -57,6 +57,14 @@ class Faults:
     stall_seconds: float = 1.0
     rewrite: Callable[[str, str], str | None] | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("drop_prob", "garble_prob", "stale_prob"):
+            p = getattr(self, name)
+            if not 0.0 <= p <= 1.0:  # also refuses NaN
+                raise ValueError(f"{name} must be a probability in 0..1, got {p}")
+        if not 0.0 <= self.stall_seconds < float("inf"):
+            raise ValueError(f"stall_seconds must be finite and >= 0, got {self.stall_seconds}")
+
 
 @dataclass
 class EmulatorStats:

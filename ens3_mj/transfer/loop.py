@@ -1,8 +1,9 @@
 """The fixed-period controller loop shared by simulation and the real robot.
 
 One loop for both, so what was evolved in simulation runs on the Khepera with the same sensing,
-clamping and timing. Whatever happens (normal end, Ctrl-C, a serial timeout, a controller bug)
-the loop calls ``robot.stop()`` before it returns or re-raises.
+clamping and timing. Whatever happens (normal end, Ctrl-C or another termination signal, a
+serial timeout, a controller bug) the loop calls ``robot.stop()`` before it returns or
+re-raises; signals that arrive during the stop are held until it has gone out.
 """
 
 from __future__ import annotations
@@ -88,27 +89,35 @@ def check_link(
     )
 
 
+_DEFERRED = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                  if hasattr(signal, n))
+
+
 @contextlib.contextmanager
-def _sigint_deferred() -> Iterator[list[int]]:
-    """Hold off a second Ctrl-C while the stop command is on its way; re-raise it afterwards."""
+def _signals_deferred() -> Iterator[list[int]]:
+    """Hold off Ctrl-C and termination signals while the stop command is on its way."""
     caught: list[int] = []
     if threading.current_thread() is not threading.main_thread():
         yield caught
         return
+    previous: dict[int, object] = {}
     try:
-        previous = signal.getsignal(signal.SIGINT)
-        signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+        for s in _DEFERRED:
+            previous[s] = signal.signal(s, lambda signum, frame: caught.append(signum))
     except (ValueError, OSError):  # no signal support here: nothing to defer
+        for s, h in previous.items():
+            signal.signal(s, h)  # type: ignore[arg-type]
         yield caught
         return
     try:
         yield caught
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)  # type: ignore[arg-type]
 
 
 def _stop_robot(robot: Robot, pending: BaseException | None) -> None:
-    with _sigint_deferred() as caught:
+    with _signals_deferred() as caught:
         try:
             robot.stop()
         except Exception as exc:
@@ -118,8 +127,20 @@ def _stop_robot(robot: Robot, pending: BaseException | None) -> None:
             pending.add_note(f"robot.stop() also failed: {exc!r}; the robot may still be moving")
     if caught:
         if pending is None:
-            raise KeyboardInterrupt
+            # Deliver it now to whatever handler was in place (Ctrl-C: KeyboardInterrupt).
+            signal.raise_signal(caught[0])
+            return
         pending.add_note("interrupted again while stopping the robot (the stop was completed)")
+
+
+@contextlib.contextmanager
+def stopping(robot: Robot) -> Iterator[None]:
+    """Stop `robot` if the block fails: for commands sent before `run_loop` takes over."""
+    try:
+        yield
+    except BaseException as exc:
+        _stop_robot(robot, exc)
+        raise
 
 
 def run_loop(
@@ -146,14 +167,14 @@ def run_loop(
     exception is re-raised after it. A robot with a ``link_baud`` attribute (SerialRobot)
     is checked with `check_link` first.
     """
-    if period_s <= 0:
-        raise UserError(f"control period must be positive, got {period_s} s")
+    if not (math.isfinite(period_s) and period_s > 0):
+        raise UserError(f"control period must be a positive number of seconds, got {period_s}")
     if not 0 <= max_speed <= MAX_SPEED:
         raise UserError(f"max_speed must be in 0..{MAX_SPEED}, got {max_speed}")
     if steps is not None and steps < 0:
         raise UserError(f"steps must be >= 0, got {steps}")
-    if duration_s is not None and duration_s < 0:
-        raise UserError(f"duration must be >= 0 s, got {duration_s}")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
+        raise UserError(f"duration must be a finite number >= 0 s, got {duration_s}")
 
     records: list[StepRecord] = []
     overruns = 0

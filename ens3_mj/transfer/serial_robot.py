@@ -15,11 +15,16 @@ from ens3_mj.transfer.protocol import (
 )
 
 
+class NonFiniteOutput(ValueError):
+    """The controller asked for a NaN or infinite wheel speed: a broken genome, not a link fault."""
+
+
 def clamp_speed(value: float, max_speed: int) -> int:
     """Round a (possibly float) speed to an integer in -max_speed..max_speed."""
     v = float(value)
-    if math.isnan(v):
-        raise ValueError("wheel speed is NaN; the controller produced an invalid output")
+    if not math.isfinite(v):
+        raise NonFiniteOutput(f"wheel speed is {v}; the controller produced an invalid output "
+                              "(NaN/inf)")
     return int(max(-max_speed, min(max_speed, round(v))))
 
 
@@ -38,6 +43,8 @@ class SerialRobot:
         self.client = client
         self.max_speed = int(max_speed)
         self.stop_deadline_s = float(stop_deadline_s)
+        # None until stop() runs; then whether the robot acknowledged D,0,0 (for the exit line)
+        self.stop_acknowledged: bool | None = None
 
     @property
     def link_baud(self) -> int:
@@ -66,9 +73,11 @@ class SerialRobot:
     def stop(self) -> None:
         """Send D,0,0 until acknowledged or `stop_deadline_s` has passed (then re-raise)."""
         deadline = time.monotonic() + self.stop_deadline_s
+        self.stop_acknowledged = False
         while True:
             try:
                 self.client.set_speeds(0, 0)
+                self.stop_acknowledged = True
                 return
             except (KheperaTimeout, KheperaReplyError):
                 # Silence or noise may pass; a dead port or a rejection will not, so only

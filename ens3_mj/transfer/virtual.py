@@ -8,6 +8,7 @@ noise and the serial latency of the baud rate. Point any Khepera client at the p
     python -m ens3_mj.transfer run genome=runs/light-seed0/best.json task=light port=/dev/pts/7
 
 Faults: drop=P (replies lost), garble=P (replies corrupted), stall_after=N stall_seconds=S.
+`--help` lists every key with its default.
 """
 
 from __future__ import annotations
@@ -25,6 +26,19 @@ from .sim_robot import SimRobot
 
 KEYS = {"task", "seed", "baud", "time_scale", "drop", "garble", "stall_after", "stall_seconds",
         "noise", "duration"}
+# key -> (default, one line) for --help; a test checks that every key has one
+HELP: dict[str, tuple[str, str]] = {
+    "task": ("light", "task whose arena, sensors and noise are simulated (tasks/NAME.yaml)"),
+    "seed": ("0", "start pose and noise draws, as in `transfer check seed=` (0..2**31-1)"),
+    "baud": ("38400", "baud rate whose wire time each reply is delayed by"),
+    "time_scale": ("1", "simulated seconds per real second (0 < s <= 10)"),
+    "drop": ("0", "probability that a reply is lost (0..1)"),
+    "garble": ("0", "probability that a reply is corrupted detectably (0..1)"),
+    "stall_after": ("never", "go silent after this many command lines (once)"),
+    "stall_seconds": ("1", "how long the stall lasts, seconds (0..3600)"),
+    "noise": ("true", "sensor noise as in evolution: true or false"),
+    "duration": ("0", "seconds to serve, then exit; 0 = until Ctrl-C or SIGTERM (0..3600)"),
+}
 
 
 def parse_kv(argv: list[str], keys: set[str], usage: str) -> dict[str, str]:
@@ -64,19 +78,25 @@ def virtual_khepera(task: str, seed: int = 0, baud: int = 38400, time_scale: flo
 
 
 def main(argv: list[str]) -> int:
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    from .cli import choice, finite, integer, render_help, say, wants_help
+
+    if wants_help(argv):
+        say(render_help("python -m ens3_mj.transfer.virtual [key=value ...]",
+                        __doc__.split("\n\n")[0], HELP, exit_codes=False))
         return 0
     opts = parse_kv(argv, KEYS, "e.g. task=light baud=38400")
-    faults = Faults(drop_prob=number(opts, "drop", 0.0), garble_prob=number(opts, "garble", 0.0),
-                    stall_after=int(opts["stall_after"]) if "stall_after" in opts else None,
-                    stall_seconds=number(opts, "stall_seconds", 1.0))
-    duration = number(opts, "duration", 0.0)
-    with virtual_khepera(opts.get("task", "light"), int(number(opts, "seed", 0, int)),
-                         int(number(opts, "baud", 38400, int)),
-                         number(opts, "time_scale", 1.0), faults,
-                         opts.get("noise", "true").lower() != "false") as (path, _, _):
-        print(path, flush=True)
+    faults = Faults(drop_prob=finite(opts, "drop", 0.0, 0.0, 1.0),
+                    garble_prob=finite(opts, "garble", 0.0, 0.0, 1.0),
+                    stall_after=integer(opts, "stall_after", 0, 0, 2**31 - 1)
+                    if "stall_after" in opts else None,
+                    stall_seconds=finite(opts, "stall_seconds", 1.0, 0.0, 3600.0))
+    duration = finite(opts, "duration", 0.0, 0.0, 3600.0)
+    noise = choice(opts, "noise", "true", ("true", "false")) == "true"
+    with virtual_khepera(opts.get("task", "light"), integer(opts, "seed", 0, 0, 2**31 - 1),
+                         integer(opts, "baud", 38400, 1, 10**7),
+                         finite(opts, "time_scale", 1.0, 0.0, 10.0, lo_open=True), faults,
+                         noise) as (path, _, _):
+        say(path)
         print(f"virtual Khepera ({opts.get('task', 'light')}) on {path}; Ctrl-C to stop",
               file=sys.stderr, flush=True)
         done = threading.Event()

@@ -1,0 +1,248 @@
+"""How the transfer commands end: exit codes, one stderr line per failure, signals, --help.
+
+A robot on a serial line must never be left moving because the program died in a way nobody
+planned for, and the person at the robot needs one line saying what happened and what to check,
+not a traceback. Everything here serves that: termination signals become an exception the
+control loop handles like Ctrl-C (so its ``finally`` sends D,0,0), every way out is mapped to
+one documented exit code, and help and results survive a closed pipe.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any, TextIO
+
+from ..errors import UserError
+from .protocol import (
+    KheperaCommandError,
+    KheperaLinkError,
+    KheperaReplyError,
+    KheperaTimeout,
+)
+from .serial_robot import NonFiniteOutput
+
+EXIT_OK = 0
+EXIT_NO_TRANSFER = 1  # `check` finished and the verdict is "does not transfer"
+EXIT_USAGE = 2  # bad input: nothing was sent to the robot
+EXIT_LINK = 3  # the serial port failed under us (unplugged adapter, closed pty)
+EXIT_TIMEOUT = 4  # the robot stopped answering (stall longer than the timeout x attempts)
+EXIT_REPLY = 5  # replies kept coming back garbled, or the robot rejected a command (z,...)
+EXIT_OUTPUT = 6  # the genome's network produced NaN/inf while driving
+EXIT_INTERNAL = 70  # a bug in ens3-mj (EX_SOFTWARE); the robot was still stopped
+
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                if hasattr(signal, n))
+
+EXIT_CODES = (
+    (EXIT_OK, "done (check: the genome transfers)"),
+    (EXIT_NO_TRANSFER, "check only: finished, verdict 'does not transfer'"),
+    (EXIT_USAGE, "bad input (key, value, genome, port path): nothing was sent to the robot"),
+    (EXIT_LINK, "serial link lost (port failed: unplugged adapter, closed pty)"),
+    (EXIT_TIMEOUT, "robot timeout (no reply within timeout x 4 attempts: stall, power, baud)"),
+    (EXIT_REPLY, "robot reply error (persistently garbled replies, or a z,... rejection)"),
+    (EXIT_OUTPUT, "the genome's network output NaN/inf while driving"),
+    (EXIT_INTERNAL, "internal error (a bug; set ENS3_MJ_DEBUG=1 for the traceback)"),
+    (128 + 1, "SIGHUP"), (128 + 2, "SIGINT (Ctrl-C)"), (128 + 3, "SIGQUIT"),
+    (128 + 15, "SIGTERM"),
+)
+
+
+class Signalled(KeyboardInterrupt):
+    """A termination signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT) raised in the main thread, so
+    the control loop stops the robot exactly as it does for Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@dataclass
+class Session:
+    """What the command was doing, for the one line that says how it ended."""
+
+    phase: str = "starting"  # starting, simulating, driving, finishing
+    step: int = 0
+    steps: int = 0
+    elapsed_s: float = 0.0
+    duration_s: float = 0.0
+    robot: Any = None  # the SerialRobot once the port is open
+    port: str = ""
+
+
+@contextlib.contextmanager
+def termination_signals() -> Iterator[None]:
+    """Turn the first termination signal into `Signalled`; later ones are ignored (the stop
+    is already on its way). Only in the main thread; previous handlers come back on exit."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    seen: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        if seen:
+            return
+        seen.append(signum)
+        raise Signalled(signum)
+
+    previous = {s: signal.signal(s, handler) for s in SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _stop_status(session: Session) -> str:
+    robot = session.robot
+    state = getattr(robot, "stop_acknowledged", None)
+    if state is True:
+        return "the robot was stopped (D,0,0 acknowledged)"
+    if state is False:
+        return ("the stop D,0,0 was sent but never acknowledged: the robot may still be moving, "
+                "switch it off")
+    return "the robot was not driven"
+
+
+def _where(session: Session) -> str:
+    if session.phase == "driving":
+        return (f" at step {session.step} ({session.elapsed_s:.1f} of {session.duration_s:g} s"
+                " on the robot)")
+    if session.phase == "simulating":
+        return " while simulating (before the robot moved)"
+    if session.phase == "finishing":
+        return " after the robot run"
+    return " before the robot moved"
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def describe(exc: BaseException, session: Session) -> tuple[int, str]:
+    """The exit code and the one stderr line for an exception that ended a command."""
+    where, stop = _where(session), _stop_status(session)
+    msg = _one_line(exc)
+    if isinstance(exc, UserError):
+        return EXIT_USAGE, f"error: {msg}"
+    if isinstance(exc, Signalled | KeyboardInterrupt):
+        signum = exc.signum if isinstance(exc, Signalled) else signal.SIGINT
+        name = signal.Signals(signum).name
+        return 128 + signum, f"interrupted by {name}{where}; {stop}"
+    if isinstance(exc, KheperaLinkError):
+        return EXIT_LINK, (f"error: serial link lost{where}: {msg}; {stop}; check the cable or "
+                           "USB adapter and the robot's power, then run again")
+    if isinstance(exc, KheperaTimeout):
+        return EXIT_TIMEOUT, f"error: robot timeout{where}: {msg}; {stop}"
+    if isinstance(exc, KheperaCommandError):
+        return EXIT_REPLY, (f"error: robot rejected a command{where}: {msg}; {stop}; check that "
+                            "the robot runs the Khepera BIOS protocol")
+    if isinstance(exc, KheperaReplyError):
+        return EXIT_REPLY, f"error: robot reply error{where}: {msg}; {stop}"
+    if isinstance(exc, NonFiniteOutput):
+        return EXIT_OUTPUT, (f"error: {msg}{where}; {stop}; this genome cannot drive a robot, "
+                             "pick another one (replay it in simulation to see why)")
+    if isinstance(exc, MemoryError):
+        return EXIT_INTERNAL, f"error: out of memory{where}; {stop}"
+    return EXIT_INTERNAL, (f"error: internal error {type(exc).__name__}: {msg}{where}; {stop}; "
+                           "please report it (ENS3_MJ_DEBUG=1 shows the traceback)")
+
+
+def say(text: str, stream: TextIO | None = None) -> None:
+    """Write `text` (plus a newline) and flush; a reader that went away is not an error."""
+    stream = sys.stdout if stream is None else stream
+    try:
+        stream.write(text if text.endswith("\n") else text + "\n")
+        stream.flush()
+    except BrokenPipeError:
+        # `... | head`: send the rest to /dev/null so the flush at exit cannot fail either.
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+
+
+def run_command(main: Callable[[list[str], Session], int], argv: list[str]) -> int:
+    """Run `main(argv, session)` under `termination_signals`; map how it ended to an exit code
+    and at most one stderr line (see EXIT_CODES)."""
+    session = Session()
+    with termination_signals():
+        try:
+            return main(argv, session)
+        except BaseException as exc:  # noqa: BLE001 - every way out gets its line and code
+            if isinstance(exc, SystemExit):
+                raise
+            code, line = describe(exc, session)
+            if code == EXIT_INTERNAL and os.environ.get("ENS3_MJ_DEBUG"):
+                import traceback
+
+                traceback.print_exception(exc)
+            say(line, sys.stderr)
+            return code
+
+
+# -- keys and --help ---------------------------------------------------------------------------
+
+def render_help(usage: str, about: str, keys: dict[str, tuple[str, str]],
+                exit_codes: bool = True) -> str:
+    """A help page: usage, what it does, every key with its default and one line, exit codes."""
+    width = max(len(k) for k in keys) + 1
+    lines = [f"usage: {usage}", "", about.strip(), "", "keys (key=value; default in brackets):"]
+    for key, (default, text) in keys.items():
+        lines.append(f"  {key + '=':<{width + 1}} {text} [{default}]")
+    if exit_codes:
+        lines += ["", "exit codes:"]
+        lines += [f"  {code:>3}  {text}" for code, text in EXIT_CODES]
+    return "\n".join(lines)
+
+
+def wants_help(argv: list[str]) -> bool:
+    return any(a in ("-h", "--help", "help") for a in argv)
+
+
+def finite(opts: dict[str, str], key: str, default: float, lo: float | None = None,
+           hi: float | None = None, lo_open: bool = False) -> float:
+    """A finite float option within [lo, hi] (or (lo, hi] with `lo_open`); else a UserError."""
+    raw = opts.get(key)
+    if raw is None:
+        return default
+    try:
+        v = float(raw)
+    except ValueError:
+        raise UserError(f"{key}={raw!r} is not a number; give e.g. {key}={default:g}") from None
+    bad = not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)) or (
+        hi is not None and v > hi)
+    if bad:
+        low = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
+        high = "" if hi is None else f"<= {hi:g}"
+        rng = " and ".join(x for x in (low, high) if x) or "finite"
+        raise UserError(f"{key}={raw} is out of range: it must be a finite number {rng}; give "
+                        f"e.g. {key}={default:g}")
+    return v
+
+
+def integer(opts: dict[str, str], key: str, default: int, lo: int, hi: int) -> int:
+    """An integer option within [lo, hi]; else a UserError."""
+    raw = opts.get(key)
+    if raw is None:
+        return default
+    try:
+        v = int(raw)
+    except ValueError:
+        raise UserError(f"{key}={raw!r} is not an integer; give e.g. {key}={default}") from None
+    if not lo <= v <= hi:
+        raise UserError(f"{key}={raw} is out of range {lo}..{hi}; give e.g. {key}={default}")
+    return v
+
+
+def choice(opts: dict[str, str], key: str, default: str, allowed: tuple[str, ...]) -> str:
+    v = opts.get(key, default)
+    if v not in allowed:
+        raise UserError(f"{key}={v!r} is not one of {', '.join(allowed)}")
+    return v
