@@ -104,7 +104,8 @@ class GenomeController:
     def __call__(self, proximity: np.ndarray, light: np.ndarray) -> tuple[int, int]:
         if len(light) == 0:
             light = np.full(8, 500.0)
-        raw = self.net.step(network_inputs(self.spec, proximity, light))
+        with np.errstate(all="ignore"):  # a NaN is reported below, not as a numpy warning
+            raw = self.net.step(network_inputs(self.spec, proximity, light))
         if not np.all(np.isfinite(raw)):
             raise NonFiniteOutput(f"the genome's network output {raw.tolist()} is not finite "
                                   f"at step {len(self.motors)}")
@@ -194,7 +195,8 @@ def check_outputs(genome: Genome, spec: TaskSpec, steps: int = 50) -> None:
     for x in (np.zeros(n), np.full(n, 0.5), np.ones(n), None):
         net.reset()
         for _ in range(steps):
-            out = net.step(rng.uniform(0.0, 1.0, n) if x is None else x)
+            with np.errstate(all="ignore"):
+                out = net.step(rng.uniform(0.0, 1.0, n) if x is None else x)
             if not np.all(np.isfinite(out)):
                 raise UserError(f"the genome's network outputs {out.tolist()} on test inputs "
                                 "(weights or biases too large); it cannot drive a robot, pick "

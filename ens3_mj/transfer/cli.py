@@ -10,6 +10,7 @@ one documented exit code, and help and results survive a closed pipe.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import signal
@@ -172,7 +173,16 @@ def run_command(main: Callable[[list[str], Session], int], argv: list[str]) -> i
     """Run `main(argv, session)` under `termination_signals`; map how it ended to an exit code
     and at most one stderr line (see EXIT_CODES)."""
     session = Session()
-    with termination_signals():
+    # The stderr line carries what the log records say (stop failures, unstable rollouts), so
+    # they must not add lines of their own, whatever handlers an imported library installed.
+    pkg = logging.getLogger("ens3_mj")
+    quiet = logging.NullHandler()
+    propagate = pkg.propagate
+    pkg.addHandler(quiet)
+    pkg.propagate = False
+    with termination_signals(), contextlib.ExitStack() as stack:
+        stack.callback(pkg.removeHandler, quiet)
+        stack.callback(setattr, pkg, "propagate", propagate)
         try:
             return main(argv, session)
         except BaseException as exc:  # noqa: BLE001 - every way out gets its line and code
