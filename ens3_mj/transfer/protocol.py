@@ -1,6 +1,6 @@
 """Khepera I/II BIOS serial protocol client on pyserial (8N2, ASCII, one command in flight).
 
-Framing (docs/transfer.md, reference khepera.md section 6): the host writes an upper-case letter,
+Framing (docs/transfer.md, "Protocol subset" and "Sources"): the host writes an upper-case letter,
 optional comma-separated integers and CR; the robot answers the same letter in lower case,
 comma-separated values and CR LF, or ``z,<text>`` when it rejects the command. The protocol has
 no checksum or sequence number, so the client defends itself the way existing clients do
