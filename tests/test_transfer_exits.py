@@ -4,6 +4,7 @@ still hear) D,0,0 as the last command the robot received."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -19,8 +20,10 @@ from ens3_mj.ens3.genome import Genome
 from ens3_mj.transfer import cli
 from ens3_mj.transfer.__main__ import drive
 from ens3_mj.transfer.emulator import KheperaEmulator, StaticRobot
+from ens3_mj.transfer.loop import run_loop
 from ens3_mj.transfer.protocol import KheperaClient
 from ens3_mj.transfer.serial_robot import NonFiniteOutput, SerialRobot
+from ens3_mj.transfer.virtual import virtual_khepera
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUTS = ["motor_left", "motor_right"]
@@ -89,23 +92,44 @@ def finish(proc: subprocess.Popen, timeout: float = 30) -> tuple[str, str]:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP,
                                     signal.SIGQUIT], ids=lambda s: signal.Signals(s).name)
 def test_signal_stops_the_robot_with_one_line_and_128_plus_signal(genome_file, signum):
-    robot = StaticRobot()
-    with KheperaEmulator(robot, baud=38400) as emu:
-        proc = start_run(emu.port, genome_file)
+    """On the pty of a virtual Khepera (MuJoCo behind the emulator), as a user would run it."""
+    with virtual_khepera("light", seed=1) as (port, sim, emu):
+        proc = start_run(port, genome_file)
         try:
             wait_driving(emu, proc)
-            assert robot.speeds != (0, 0)
+            assert sim._speeds != (0, 0)
             proc.send_signal(signum)
         finally:
             out, err = finish(proc)
         time.sleep(0.1)
         assert proc.returncode == 128 + signum, err
-        assert emu.last_command() == "D,0,0" and robot.speeds == (0, 0)
+        assert emu.last_command() == "D,0,0" and sim._speeds == (0, 0)
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     name = signal.Signals(signum).name
     assert lines[0].startswith(f"interrupted by {name} at step "), lines[0]
     assert "the robot was stopped (D,0,0 acknowledged)" in lines[0]
+    assert out == ""
+
+
+def test_sigterm_during_check_stops_the_robot(genome_file):
+    """`check` simulates first, then drives: a signal on the robot side stops it the same way."""
+    robot = StaticRobot()
+    with KheperaEmulator(robot, baud=38400) as emu:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "ens3_mj.transfer", "check", f"genome={genome_file}",
+             "task=light", f"port={emu.port}", "duration=30"],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            wait_driving(emu, proc)
+            proc.send_signal(signal.SIGTERM)
+        finally:
+            out, err = finish(proc)
+        time.sleep(0.1)
+        assert emu.last_command() == "D,0,0" and robot.speeds == (0, 0)
+    assert proc.returncode == 143, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("interrupted by SIGTERM at step "), err
     assert out == ""
 
 
@@ -242,3 +266,25 @@ def test_sigterm_in_the_stop_is_held_until_d00_went_out(genome_file):
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("interrupted by SIGINT"), err
+
+
+class TermDuringStop(StaticRobot):
+    """SIGTERM arrives while the stop of a normal end is being sent."""
+
+    completed = False
+
+    def stop(self) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        super().stop()
+        self.completed = True
+
+
+def test_sigterm_during_the_stop_is_delivered_after_it():
+    robot = TermDuringStop()
+    with cli.termination_signals():
+        with pytest.raises(cli.Signalled) as exc:
+            run_loop(robot, lambda p, l: (5, 5), period_s=0.01, steps=2)
+        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL  # ours, restored
+    assert exc.value.signum == signal.SIGTERM
+    assert robot.completed and robot.speeds == (0, 0)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
