@@ -243,3 +243,17 @@ def test_help_exits_0_and_survives_a_closed_pipe(args):
                        stderr=subprocess.PIPE, text=True, timeout=60)
     os.close(write)
     assert p.returncode == 0 and p.stderr == "", p.stderr
+
+
+def test_out_writes_a_readable_recording_and_nothing_half_written(files, tmp_path, capsys):
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "run.rrd"
+    with KheperaEmulator(StaticRobot(), baud=38400) as emu:
+        code, stdout, err = _run(["run", f"genome={files['good']}", "task=light",
+                                  f"port={emu.port}", "duration=0.4", f"out={out}"], capsys)
+    assert code == 0 and err == "" and f"recording: {out}" in stdout
+    entities = {ch.entity_path for ch in RrdReader(str(out)).stream()}
+    assert {"/robot/proximity", "/robot/motors", "/robot/light",
+            "/arena/odometry_path"} <= entities
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no .part left

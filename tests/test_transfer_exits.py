@@ -288,3 +288,11 @@ def test_sigterm_during_the_stop_is_delivered_after_it():
     assert exc.value.signum == signal.SIGTERM
     assert robot.completed and robot.speeds == (0, 0)
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_a_full_disk_after_the_run_is_a_user_fix_not_a_bug():
+    robot = SerialRobot.__new__(SerialRobot)
+    robot.stop_acknowledged = True
+    session = cli.Session(phase="finishing", robot=robot)
+    code, line = cli.describe(OSError(28, "No space left on device"), session)
+    assert code == 2 and "No space left on device" in line and "D,0,0 acknowledged" in line

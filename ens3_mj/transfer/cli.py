@@ -149,6 +149,9 @@ def describe(exc: BaseException, session: Session) -> tuple[int, str]:
     if isinstance(exc, NonFiniteOutput):
         return EXIT_OUTPUT, (f"error: {msg}{where}; {stop}; this genome cannot drive a robot, "
                              "pick another one (replay it in simulation to see why)")
+    if isinstance(exc, OSError) and session.phase == "finishing":
+        return EXIT_USAGE, (f"error: cannot write the results ({msg}); {stop}; free some space "
+                            "or give another out=")
     if isinstance(exc, MemoryError):
         return EXIT_INTERNAL, f"error: out of memory{where}; {stop}"
     return EXIT_INTERNAL, (f"error: internal error {type(exc).__name__}: {msg}{where}; {stop}; "

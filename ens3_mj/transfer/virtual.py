@@ -82,7 +82,7 @@ def main(argv: list[str]) -> int:
 
     if wants_help(argv):
         say(render_help("python -m ens3_mj.transfer.virtual [key=value ...]",
-                        __doc__.split("\n\n")[0], HELP, exit_codes=False))
+                        __doc__, HELP, exit_codes=False))
         return 0
     opts = parse_kv(argv, KEYS, "e.g. task=light baud=38400")
     faults = Faults(drop_prob=finite(opts, "drop", 0.0, 0.0, 1.0),
