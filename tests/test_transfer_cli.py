@@ -65,6 +65,7 @@ BAD = [  # (command, extra keys, what the one line must name)
     ("run", ["time_scale=2"], "time_scale only applies to port=virtual"),
     ("run", ["seed=3"], "seed only applies to port=virtual"),
     ("run", ["baud=1234"], "not a Khepera baud rate"),
+    ("run", ["baud=9600"], "too short for the serial link"),
     ("run", ["baud=fast"], "baud='fast' is not an integer"),
     ("run", ["max_speed=0"], "max_speed=0 is out of range"),
     ("run", ["max_speed=200"], "max_speed=200 is out of range"),

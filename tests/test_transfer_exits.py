@@ -157,6 +157,10 @@ def _slow(emu: KheperaEmulator) -> None:
     emu.latency_s = 0.5  # every reply arrives after the client's 0.3 s timeout
 
 
+def _rejects(emu: KheperaEmulator) -> None:
+    emu.faults.rewrite = lambda line, reply: "z,Protocol error" if line[0] == "D" else reply
+
+
 # fault, exit code, what the line names, whether the robot acknowledged the stop, and whether
 # the robot itself ends stopped (a garbled or dropped "d" still means D,0,0 was executed)
 FAULTS = [
@@ -166,6 +170,7 @@ FAULTS = [
     ("all replies dropped", _drops, cli.EXIT_TIMEOUT, "robot timeout", False, True),
     ("all replies garbled", _garble, cli.EXIT_REPLY, "robot reply error", False, True),
     ("slow replies", _slow, cli.EXIT_REPLY, "raise it", None, True),
+    ("z rejection", _rejects, cli.EXIT_REPLY, "robot rejected a command", False, True),
 ]
 
 

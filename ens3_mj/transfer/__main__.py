@@ -49,7 +49,7 @@ from .cli import (
     say,
     wants_help,
 )
-from .loop import LoopResult, StepRecord, run_loop, stopping
+from .loop import LoopResult, StepRecord, check_link, run_loop, stopping
 from .protocol import MAX_SPEED, SUPPORTED_BAUDS, KheperaClient
 from .serial_robot import NonFiniteOutput, SerialRobot
 from .virtual import parse_kv, virtual_khepera
@@ -244,6 +244,7 @@ def parse_options(command: str, opts: dict[str, str]) -> Options:
         raise UserError(f"duration={duration:g} s is shorter than one control period "
                         f"({period:g} s); give e.g. duration=30")
     max_speed = finite(opts, "max_speed", spec.robot.max_speed, 0.0, MAX_SPEED, lo_open=True)
+    check_link(period, baud, spec.uses_light, read_odometry=True)  # run_loop checks it too
     check_outputs(genome, spec)
     show = {"true": True, "false": False}.get(progress)
     if show is None:
