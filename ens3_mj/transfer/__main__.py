@@ -1,4 +1,4 @@
-"""Run an evolved genome on a Khepera over its serial line, and check the sim-to-real gap.
+r"""Run an evolved genome on a Khepera over its serial line, and check the sim-to-real gap.
 
     python -m ens3_mj.transfer run genome=runs/light-seed0/best.json task=light \
         port=/dev/ttyUSB0 baud=38400 duration=60
