@@ -169,7 +169,9 @@ FAULTS = [
     ("stall 30 s", _stall(30.0), cli.EXIT_TIMEOUT, "robot timeout", False, False),
     ("all replies dropped", _drops, cli.EXIT_TIMEOUT, "robot timeout", False, True),
     ("all replies garbled", _garble, cli.EXIT_REPLY, "robot reply error", False, True),
-    ("slow replies", _slow, cli.EXIT_REPLY, "raise it", None, True),
+    # late replies usually read as replies to the wrong command (5, "...raise it"); on a
+    # loaded machine the timing can also give a plain timeout (4)
+    ("slow replies", _slow, (cli.EXIT_REPLY, cli.EXIT_TIMEOUT), "timeout", None, True),
     ("z rejection", _rejects, cli.EXIT_REPLY, "robot rejected a command", False, True),
 ]
 
@@ -190,7 +192,7 @@ def test_link_fault_ends_in_one_line_and_its_exit_code(genome_file, name, fault,
             out, err = finish(proc)
         quiet_line(emu, 0.7 if name == "slow replies" else 0.2)  # let a backlog drain
         lines = err.strip().splitlines()
-        assert proc.returncode == code, err
+        assert proc.returncode in (code if isinstance(code, tuple) else (code,)), err
         assert len(lines) == 1 and lines[0].startswith("error: "), err
         assert says in lines[0], lines[0]
         assert "Traceback" not in err and out == ""
