@@ -276,12 +276,14 @@ class Progress:
 
 
 def drive(robot, genome: Genome, spec: TaskSpec, duration: float, max_speed: float,
-          on_step=None) -> tuple[LoopResult, GenomeController]:
-    """Run the genome on `robot` for `duration` s at the task's control period."""
+          on_step=None, steps: int | None = None) -> tuple[LoopResult, GenomeController]:
+    """Run the genome on `robot` for `duration` s at the task's control period (or for
+    exactly `steps` steps, however long overruns make them: the check compares step counts)."""
     controller = GenomeController(genome, spec, max_speed)
     with stopping(robot):
         robot.set_odometry(0, 0)
-    result = run_loop(robot, controller, spec.robot.control_period, duration_s=duration,
+    result = run_loop(robot, controller, spec.robot.control_period,
+                      duration_s=None if steps is not None else duration, steps=steps,
                       read_light=spec.uses_light, max_speed=int(math.ceil(max_speed)),
                       read_odometry=True, on_step=on_step)
     return result, controller
@@ -421,7 +423,8 @@ def cmd_check(opts: dict[str, str], session: Session | None = None) -> dict[str,
     progress = Progress(session, "transfer check", duration, steps, o.progress)
     with _open_robot(o, session) as (robot, virtual):
         session.phase, session.duration_s, session.steps = "driving", duration, steps
-        result, controller = drive(robot, genome, spec, duration, o.max_speed, progress)
+        result, controller = drive(robot, genome, spec, duration, o.max_speed, progress,
+                                   steps=steps)
     session.phase = "finishing"
     summary = _summary(sim_spec, result, controller)
     odo = np.array([r.odometry for r in result.records], dtype=float).reshape(-1, 2)
