@@ -92,7 +92,7 @@ def termination_signals() -> Iterator[None]:
         seen.append(signum)
         raise Signalled(signum)
 
-    previous = {s: signal.signal(s, handler) for s in SIGNALS}
+    previous = {s: signal.signal(s, handler) for s in SIGNALS if signal.getsignal(s) is not None}
     try:
         yield
     finally:

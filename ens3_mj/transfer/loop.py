@@ -103,6 +103,8 @@ def _signals_deferred() -> Iterator[list[int]]:
     previous: dict[int, object] = {}
     try:
         for s in _DEFERRED:
+            if signal.getsignal(s) is None:  # a handler from C: cannot be put back, leave it
+                continue
             previous[s] = signal.signal(s, lambda signum, frame: caught.append(signum))
     except (ValueError, OSError):  # no signal support here: nothing to defer
         for s, h in previous.items():
