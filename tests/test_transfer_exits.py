@@ -262,13 +262,13 @@ def test_sigterm_in_the_stop_is_held_until_d00_went_out(genome_file):
         proc = start_run(emu.port, genome_file)
         try:
             wait_driving(emu, proc)
-            emu.latency_s = 0.2  # a slow stop, so the second signal lands during it
+            emu.latency_s = 0.15  # a slow stop, so the second signal lands during it
             proc.send_signal(signal.SIGINT)
-            time.sleep(0.1)
+            time.sleep(0.05)
             proc.send_signal(signal.SIGTERM)
         finally:
             out, err = finish(proc)
-        time.sleep(0.3)
+        quiet_line(emu, 0.4)
         assert emu.last_command() == "D,0,0" and robot.speeds == (0, 0)
     assert proc.returncode == 130, err
     lines = err.strip().splitlines()

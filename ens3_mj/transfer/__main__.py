@@ -541,4 +541,4 @@ def main(argv: list[str], session: Session | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command(main, sys.argv[1:]))
+    sys.exit(run_command(main, sys.argv[1:], process=True))

@@ -78,9 +78,11 @@ class Session:
 
 
 @contextlib.contextmanager
-def termination_signals() -> Iterator[None]:
+def termination_signals(then_ignore: bool = False) -> Iterator[None]:
     """Turn the first termination signal into `Signalled`; later ones are ignored (the stop
-    is already on its way). Only in the main thread; previous handlers come back on exit."""
+    is already on its way). Only in the main thread; previous handlers come back on exit, or
+    with `then_ignore` (a process about to exit) the signals stay ignored, so a late one
+    cannot replace the exit code already decided."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -97,7 +99,7 @@ def termination_signals() -> Iterator[None]:
         yield
     finally:
         for s, h in previous.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_IGN if then_ignore else h)
 
 
 def _stop_status(session: Session) -> str:
@@ -172,9 +174,11 @@ def say(text: str, stream: TextIO | None = None) -> None:
             os.close(devnull)
 
 
-def run_command(main: Callable[[list[str], Session], int], argv: list[str]) -> int:
+def run_command(main: Callable[[list[str], Session], int], argv: list[str],
+                process: bool = False) -> int:
     """Run `main(argv, session)` under `termination_signals`; map how it ended to an exit code
-    and at most one stderr line (see EXIT_CODES)."""
+    and at most one stderr line (see EXIT_CODES). `process`: the caller exits with the code
+    next, so signals stay ignored after it."""
     session = Session()
     # The stderr line carries what the log records say (stop failures, unstable rollouts), so
     # they must not add lines of their own, whatever handlers an imported library installed.
@@ -183,7 +187,7 @@ def run_command(main: Callable[[list[str], Session], int], argv: list[str]) -> i
     propagate = pkg.propagate
     pkg.addHandler(quiet)
     pkg.propagate = False
-    with termination_signals(), contextlib.ExitStack() as stack:
+    with termination_signals(then_ignore=process), contextlib.ExitStack() as stack:
         stack.callback(pkg.removeHandler, quiet)
         stack.callback(setattr, pkg, "propagate", propagate)
         try:
