@@ -258,3 +258,34 @@ def test_out_writes_a_readable_recording_and_nothing_half_written(files, tmp_pat
     assert {"/robot/proximity", "/robot/motors", "/robot/light",
             "/arena/odometry_path"} <= entities
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no .part left
+
+
+def test_progress_is_on_by_default_when_stderr_is_a_terminal(files):
+    """What a person at a terminal sees during the check (in a pipe the default is quiet)."""
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        r = subprocess.run([sys.executable, "-m", "ens3_mj.transfer", "check",
+                            f"genome={files['good']}", "task=light", "port=virtual",
+                            "duration=1"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave,
+                           text=True, timeout=120)
+        os.close(slave)
+        slave = -1
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # EIO: the writer side is closed and drained
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        if slave >= 0:
+            os.close(slave)
+        os.close(master)
+    text = seen.decode()
+    assert "transfer check: simulation, 1 s (25 steps) from seed 0" in text, text
+    assert "transfer check: simulation done" in text
+    assert r.returncode in (0, 1) and "verdict: " in r.stdout
