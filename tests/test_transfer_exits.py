@@ -19,7 +19,7 @@ from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.transfer import cli
 from ens3_mj.transfer.__main__ import drive
-from ens3_mj.transfer.emulator import KheperaEmulator, StaticRobot
+from ens3_mj.transfer.emulator import Faults, KheperaEmulator, StaticRobot
 from ens3_mj.transfer.loop import run_loop
 from ens3_mj.transfer.protocol import KheperaClient
 from ens3_mj.transfer.serial_robot import NonFiniteOutput, SerialRobot
@@ -205,6 +205,19 @@ def test_link_fault_ends_in_one_line_and_its_exit_code(genome_file, name, fault,
         assert (robot.speeds == (0, 0)) is stopped, robot.speeds
     finally:
         emu.stop()
+
+
+def test_a_robot_that_never_answers_is_a_timeout_and_was_not_driven(genome_file):
+    robot = StaticRobot()
+    with KheperaEmulator(robot, baud=38400, faults=Faults(drop_prob=1.0)) as emu:
+        proc = start_run(emu.port, genome_file)
+        out, err = finish(proc)
+        assert not any(c.startswith("D,") and c != "D,0,0" for c in emu.commands())
+        assert emu.last_command() == "D,0,0"  # sent anyway: it may hear without answering
+    lines = err.strip().splitlines()
+    assert proc.returncode == cli.EXIT_TIMEOUT and len(lines) == 1, err
+    assert "no reply to 'G,0,0'" in lines[0]
+    assert lines[0].endswith("the robot never acknowledged a command and was not driven")
 
 
 def test_nan_output_while_driving_stops_the_robot_and_maps_to_exit_6():

@@ -107,6 +107,8 @@ def _stop_status(session: Session) -> str:
     state = getattr(robot, "stop_acknowledged", None)
     if state is True:
         return "the robot was stopped (D,0,0 acknowledged)"
+    if state is False and not getattr(robot, "driven", True):
+        return "the robot never acknowledged a command and was not driven"
     if state is False:
         return ("the stop D,0,0 was sent but never acknowledged: the robot may still be moving, "
                 "switch it off")

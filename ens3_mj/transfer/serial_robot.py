@@ -45,6 +45,7 @@ class SerialRobot:
         self.stop_deadline_s = float(stop_deadline_s)
         # None until stop() runs; then whether the robot acknowledged D,0,0 (for the exit line)
         self.stop_acknowledged: bool | None = None
+        self.driven = False  # a non-zero speed was sent (so an unacknowledged stop matters)
 
     @property
     def link_baud(self) -> int:
@@ -58,8 +59,9 @@ class SerialRobot:
         return self.client.read_light()
 
     def set_speeds(self, left: int, right: int) -> None:
-        self.client.set_speeds(clamp_speed(left, self.max_speed),
-                               clamp_speed(right, self.max_speed))
+        lv, rv = clamp_speed(left, self.max_speed), clamp_speed(right, self.max_speed)
+        self.driven = self.driven or (lv, rv) != (0, 0)
+        self.client.set_speeds(lv, rv)
 
     def read_speeds(self) -> tuple[int, int]:
         return self.client.read_speeds()
