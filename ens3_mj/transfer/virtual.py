@@ -46,7 +46,7 @@ HELP: dict[str, tuple[str, str]] = {
     "duration": ("0", "seconds to serve, then exit; 0 = until Ctrl-C or SIGTERM (0..3600)"),
     "robot": ("model", "model (IR sensors of the task's robot.ir_model) or measured (a twin of the "
                        "measured Khepera II: its own per-sensor curves)"),
-    "day": ("3", "robot=measured only: the calibration day whose curves the twin reads (3, 30, 31)"),
+    "day": ("3", "robot=measured only: the calibration day the twin reads (3, 30, 31)"),
 }
 
 
