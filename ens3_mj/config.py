@@ -6,12 +6,17 @@ config of a run; `TaskSpec` is the part that defines the experiment (arena, robo
 
 from __future__ import annotations
 
+import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from functools import lru_cache
+from typing import Any, NoReturn
 
 from omegaconf import DictConfig, OmegaConf
 
 from .errors import UserError
+from .files import MAX_FILE_BYTES  # noqa: F401 - one of the limits, re-exported
 from .paths import tasks_dir
 
 EXPERIMENTS = ("obstacle", "light")
@@ -40,11 +45,14 @@ def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
     try:
         with initialize_config_dir(config_dir=str(tasks_dir()), version_base=None):
             cfg = hydra_compose(config_name=task, overrides=list(overrides or []))
+    except RecursionError:
+        raise UserError("an override is nested too deeply; simplify it") from None
     except (HydraException, OmegaConfBaseException) as exc:
         raise UserError(f"bad override: {_one_line(exc)} (see --help for the keys)") from None
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.set_struct(cfg, False)
+    validate_config(to_dict(cfg), f"task {task}")
     return cfg
 
 
@@ -142,3 +150,312 @@ def load_spec(task: str | TaskSpec, overrides: list[str] | None = None) -> TaskS
     if isinstance(task, TaskSpec):
         return task
     return TaskSpec.from_config(compose(task, overrides))
+
+
+# -- the config schema -----------------------------------------------------------------------
+#
+# One table says what every key of a run config may hold; `validate_config` checks a whole
+# config against it where the config is loaded (compose, a run's config.yaml), so a bad value
+# ends in one line naming the key instead of a traceback deep in a run. A key that neither the
+# table nor tasks/_defaults.yaml knows is refused: it would be silently ignored.
+
+#: Hard limits (docs: README "Bad input"). Each bounds memory or time, far beyond paper scale.
+MAX_SEED = 2**32 - 1  # numpy's legacy RandomState (episode seeds) takes seeds below 2**32
+MAX_POPULATION = 10_000
+MAX_GENERATIONS = 1_000_000
+MAX_STEPS = 100_000  # noise tables are drawn per step up front: 100k steps ~ 13 MB per seed
+MAX_HIDDEN = 1000  # also the genome files' limit (ens3_mj.ens3.genome.MAX_HIDDEN)
+WORKERS_PER_CORE = 4
+
+
+
+def max_workers() -> int:
+    """Most evaluation processes a run may start: a small multiple of this machine's cores."""
+    return WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What one config key may hold: a kind and, for numbers, a closed range [lo, hi]."""
+
+    kind: str  # int | float | bool | str | choice | list | custom
+    lo: float | None = None
+    hi: float | None = None
+    null: bool = False  # null (None) allowed
+    choices: tuple[str, ...] = ()
+    check: Callable[[str, Any], None] | None = None  # custom: raises UserError
+    hint: str = ""
+
+
+def _fail_key(key: str, what: str, value: Any, hint: str = "") -> NoReturn:
+    shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+    raise UserError(f"{key}={shown} {what}" + (f"; {hint}" if hint else ""))
+
+
+def _fmt(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def check_value(key: str, rule: Rule, v: Any) -> None:
+    """Raise UserError if `v` breaks `rule` (the message names `key`)."""
+    if v is None:
+        if rule.null:
+            return
+        _fail_key(key, "must be set (it is null or missing)", v, rule.hint)
+    k = rule.kind
+    rng = ""
+    if rule.lo is not None and rule.hi is not None:
+        rng = f" in [{_fmt(rule.lo)}, {_fmt(rule.hi)}]"
+    elif rule.lo is not None:
+        rng = f" >= {_fmt(rule.lo)}"
+    if k == "int":
+        if not isinstance(v, int) or isinstance(v, bool):
+            _fail_key(key, f"must be a whole number{rng}", v, rule.hint)
+    elif k == "float":
+        if not _is_number(v) or not math.isfinite(v):
+            _fail_key(key, f"must be a finite number{rng}", v, rule.hint)
+    elif k == "bool":
+        if not isinstance(v, bool):
+            _fail_key(key, "must be true or false", v, rule.hint)
+    elif k == "str":
+        if not isinstance(v, str) or not v.strip():
+            _fail_key(key, "must be a non-empty string", v, rule.hint)
+    elif k == "choice":
+        if v not in rule.choices:
+            _fail_key(key, f"must be one of {', '.join(rule.choices)}", v, rule.hint)
+    if k in ("int", "float") and ((rule.lo is not None and v < rule.lo)
+                                  or (rule.hi is not None and v > rule.hi)):
+        _fail_key(key, f"must be{rng}", v, rule.hint)
+    if rule.check is not None:
+        rule.check(key, v)
+
+
+def _xy(key: str, v: Any, positive: bool = False) -> None:
+    if (not isinstance(v, list | tuple) or len(v) != 2
+            or not all(_is_number(c) and math.isfinite(c) for c in v)):
+        _fail_key(key, "must be a pair of finite numbers [x, y]", v)
+    if positive and not all(0 < c <= 10 for c in v):
+        _fail_key(key, "must be a pair of half-sizes in (0, 10] m", v)
+
+
+def _fields(key: str, v: Any, allowed: dict[str, Rule | Callable[[str, Any], None]],
+            required: tuple[str, ...]) -> None:
+    if not isinstance(v, dict):
+        _fail_key(key, f"must be a mapping with keys {', '.join(allowed)}", v)
+    for name in required:
+        if name not in v:
+            _fail_key(key, f"lacks {name!r}", v)
+    for name, val in v.items():
+        sub = f"{key}.{name}"
+        rule = allowed.get(name)
+        if rule is None:
+            _fail_key(sub, f"is not a known key (use {', '.join(allowed)})", val)
+        elif isinstance(rule, Rule):
+            check_value(sub, rule, val)
+        else:
+            rule(sub, val)
+
+
+_LENGTH = Rule("float", 0.0, 10.0)
+
+
+def _obstacles(key: str, v: Any) -> None:
+    if not isinstance(v, list) or len(v) > 1000:
+        _fail_key(key, "must be a list (at most 1000) of {shape: box|cylinder, pos: [x, y], ...}",
+                  v)
+    for i, ob in enumerate(v):
+        where = f"{key}[{i}]"
+        shape = ob.get("shape") if isinstance(ob, dict) else None
+        if shape == "box":
+            _fields(where, ob, {"shape": Rule("str"), "pos": _xy,
+                                "size": lambda k, s: _xy(k, s, positive=True),
+                                "yaw": Rule("float", -360.0, 360.0)}, ("pos", "size"))
+        elif shape == "cylinder":
+            _fields(where, ob, {"shape": Rule("str"), "pos": _xy,
+                                "radius": Rule("float", 1e-4, 10.0)}, ("pos", "radius"))
+        else:
+            _fail_key(f"{where}.shape", "must be box or cylinder", shape)
+
+
+def _lamps(key: str, v: Any) -> None:
+    if not isinstance(v, list) or len(v) > 8:
+        _fail_key(key, "must be a list (at most 8) of {pos: [x, y], height: H}", v)
+    for i, lamp in enumerate(v):
+        _fields(f"{key}[{i}]", lamp, {"pos": _xy, "height": Rule("float", 0.0, 1.0)}, ("pos",))
+
+
+def _lamp_motion(key: str, v: Any) -> None:
+    _fields(key, v, {"radius": Rule("float", 0.0, 10.0), "period": Rule("float", 1e-3, 1e6)},
+            ("radius", "period"))
+
+
+def _inputs(key: str, v: Any) -> None:
+    if (not isinstance(v, list) or not v or len(set(v)) != len(v)
+            or any(g not in ("proximity", "light") for g in v)):
+        _fail_key(key, "must be [proximity] or [proximity, light]", v)
+
+
+def _fitness(key: str, v: Any) -> None:
+    _fields(key, v, {n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}, ())
+
+
+def _variation(key: str, v: Any) -> None:
+    from .ens3.variation import VariationParams
+
+    params = VariationParams.from_mapping(v, key)
+    if params.max_hidden > MAX_HIDDEN:
+        _fail_key(f"{key}.max_hidden", f"must be at most {MAX_HIDDEN}", params.max_hidden)
+    for name in ("weight_bound", "bias_bound", "new_weight", "sigma_weight", "sigma_bias"):
+        if getattr(params, name) > 1e6:
+            _fail_key(f"{key}.{name}", "must be at most 1e6 (genome files allow |w| <= 1e6)",
+                      getattr(params, name))
+
+
+def _schedule(key: str, v: Any) -> None:
+    from .ens3.algorithm import _parse_schedule
+
+    if v is not None and not isinstance(v, list | dict):
+        _fail_key(key, "must be a list like [{generation: 50, p_delete_neuron: 0.05}]", v)
+    for start in _parse_schedule(v):
+        if start > MAX_GENERATIONS:
+            _fail_key(key, f"names generation {start}, beyond {MAX_GENERATIONS}", v)
+
+
+SCHEMA: dict[str, Rule] = {
+    "task": Rule("str"),
+    "experiment": Rule("choice", choices=EXPERIMENTS),
+    "inputs": Rule("custom", check=_inputs),
+    "seed": Rule("int", 0, MAX_SEED),
+    "population": Rule("int", 2, MAX_POPULATION),
+    "generations": Rule("int", 1, MAX_GENERATIONS),
+    "steps": Rule("int", 1, MAX_STEPS),
+    "workers": Rule("int", 0, None, hint="0 = one per core"),
+    "evaluator": Rule("choice", choices=("pool", "ray")),
+    "ray_address": Rule("str", null=True),
+    "out": Rule("str", null=True),
+    "terminate_on_collision": Rule("bool"),
+    "log.rrd": Rule("bool"),
+    "log.spawn": Rule("bool"),
+    "log.connect": Rule("str", null=True),
+    "log.replay_every": Rule("int", 0, MAX_GENERATIONS, hint="0 = never"),
+    "robot.control_period": Rule("float", 1e-4, 10.0),
+    "robot.physics_timestep": Rule("float", 1e-5, 1.0),
+    "robot.max_speed": Rule("float", 1e-3, 127.0),
+    "robot.quantize_speed": Rule("bool"),
+    "robot.noise.proximity": Rule("float", 0.0, 1.0),
+    "robot.noise.proximity_floor": Rule("float", 0.0, 1023.0),
+    "robot.noise.light": Rule("float", 0.0, 1.0),
+    "selection.pressure": Rule("float", 0.0, 1000.0),
+    "costs.neuron": Rule("float", 0.0, 1e6),
+    "costs.synapse": Rule("float", 0.0, 1e6),
+    "variation": Rule("custom", check=_variation),
+    "schedule": Rule("custom", null=True, check=_schedule),
+    "fitness": Rule("custom", null=True, check=_fitness),
+    "arena.size": Rule("float", 0.1, 20.0),
+    "arena.wall_height": Rule("float", 1e-3, 1.0),
+    "arena.wall_thickness": Rule("float", 1e-3, 1.0),
+    "arena.obstacles": Rule("custom", null=True, check=_obstacles),
+    "arena.lamps": Rule("custom", null=True, check=_lamps),
+    "arena.lamp_motion": Rule("custom", null=True, check=_lamp_motion),
+    "arena.min_lamp_distance": Rule("float", 0.0, 20.0),
+}
+#: Keys a task may leave out (they have a default in the code).
+OPTIONAL = {"ray_address", "out", "terminate_on_collision", "fitness", "schedule",
+            "arena.wall_height", "arena.wall_thickness", "arena.obstacles", "arena.lamps",
+            "arena.lamp_motion", "arena.min_lamp_distance", "arena.size"}
+
+
+def _leaves(d: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict) and path not in SCHEMA and v:
+            out.update(_leaves(v, path + "."))
+        else:
+            out[path] = v
+    return out
+
+
+def _get(cfg: dict, path: str) -> tuple[bool, Any]:
+    node: Any = cfg
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False, None
+        node = node[part]
+    return True, node
+
+
+@lru_cache(maxsize=1)
+def _default_leaves() -> dict[str, Any]:
+    """Keys of tasks/_defaults.yaml and their defaults (keys the table does not list are
+    checked against their default's type)."""
+    return _leaves(to_dict(OmegaConf.load(tasks_dir() / "_defaults.yaml")))
+
+
+def _same_kind(key: str, v: Any, default: Any) -> None:
+    if default is None or v is None:
+        return
+    if isinstance(default, bool):
+        check_value(key, Rule("bool"), v)
+    elif isinstance(default, int | float):
+        check_value(key, Rule("float"), v)
+    elif isinstance(default, str) and not isinstance(v, str):
+        _fail_key(key, "must be a string", v)
+
+
+def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
+    """Check a whole run config against SCHEMA; return it, or raise one-line UserError."""
+    if not isinstance(cfg, dict) or not cfg:
+        kind = "empty" if not cfg else f"a {type(cfg).__name__}"
+        raise UserError(f"{where} is {kind}, not a mapping of keys; start from one of "
+                        "tasks/*.yaml")
+    for key, rule in SCHEMA.items():
+        present, v = _get(cfg, key)
+        if not present:
+            if key in OPTIONAL:
+                continue
+            raise UserError(f"{where} lacks the key {key!r}; add it (see --help for the "
+                            "defaults)")
+        check_value(key, rule, v)
+    defaults = _default_leaves()
+    for key, v in _leaves(cfg).items():
+        if key in SCHEMA:
+            continue
+        if key not in defaults:
+            raise UserError(f"{where}: unknown key {key!r} (it would be ignored); remove it or "
+                            "check the spelling (see --help for the keys)")
+        _same_kind(key, v, defaults[key])
+    if cfg["workers"] > max_workers():
+        raise UserError(f"workers={cfg['workers']} is more than {max_workers()} "
+                        f"({WORKERS_PER_CORE} per core on this machine); use workers=0 "
+                        "(one per core)")
+    if cfg["experiment"] == "light":
+        missing = {"alpha", "beta", "gamma"} - set(cfg.get("fitness") or {})
+        if missing:
+            raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+    _check_start_room(cfg["arena"])
+    return cfg
+
+
+def _check_start_room(arena: dict[str, Any]) -> None:
+    """Refuse an arena with no collision-free start pose (sampling would fail in a worker)."""
+    import numpy as np
+
+    from .arenas import ROBOT_RADIUS, clearance_many, lamp_position
+
+    half = float(arena.get("size", 1.0)) / 2
+    g = np.linspace(-half, half, 101)
+    xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    ok = clearance_many(arena, xy) >= ROBOT_RADIUS + 0.03 + 0.5 * (g[1] - g[0])
+    min_lamp = float(arena.get("min_lamp_distance", 0.0))
+    for i in range(len(arena.get("lamps") or [])):
+        p = lamp_position(arena, i, 0.0)
+        ok &= np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]) >= min_lamp
+    if not ok.any():
+        raise UserError(f"arena.size={2 * half:g} with its obstacles and lamps leaves no room "
+                        f"for the robot (radius {ROBOT_RADIUS} m plus 3 cm); enlarge the arena "
+                        "or remove obstacles")

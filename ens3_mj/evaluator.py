@@ -44,6 +44,7 @@ from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network
 from .episode import Episode, episode_seed, step_reward
+from .errors import UserError
 from .sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
@@ -140,8 +141,13 @@ class SafeGrid:
 
 
 def _warn_failed(result: RolloutResult, seed: int) -> None:
-    log.warning("rollout went numerically unstable at step %d (seed %d); scored as failed "
-                "(fitness %g)", result.steps, seed, result.fitness)
+    log.warning("rollout went numerically unstable (non-finite physics, network outputs or "
+                "fitness) at step %d (seed %d); scored as failed (fitness %g)", result.steps,
+                seed, result.fitness)
+
+
+class WorkersDied(UserError, RuntimeError):
+    """Evaluation workers keep dying (out of memory, killed): one line, exit 2."""
 
 
 def _finished(results: Sequence[RolloutResult | None], seed: int) -> list[RolloutResult]:
@@ -404,6 +410,8 @@ class Lockstep:
         # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
         # wheel speeds, lamps
         motors = S[:, c0:c0 + 2]
+        if not np.isfinite(motors[act]).all():
+            self._fail_non_finite(act, motors)
         speed = motors * ep.max_speed
         if ep.quantize:
             np.rint(speed, out=speed)
@@ -509,6 +517,14 @@ class Lockstep:
         self._update_width()
         return done
 
+    def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
+        """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
+        its wheels get 0 (never a NaN control) and it ends after this step."""
+        for i in act:
+            if not np.isfinite(motors[i]).all():
+                motors[i] = 0.0
+                self.slots[i].failed = True
+
     def _release(self, s: _Slot, i: int) -> None:
         """Free slot `i` (`s`) of a finished episode."""
         seed = s.job.seed
@@ -569,7 +585,7 @@ class Lockstep:
 
     def _result(self, s: _Slot, i: int) -> RolloutResult:
         steps = int(self._t[i])
-        if s.failed:
+        if s.failed or not math.isfinite(self._fitness[i]):
             return RolloutResult(worst_fitness(self.spec), steps, s.collided, True, s.start_pose)
         res = RolloutResult(float(self._fitness[i]), steps, s.collided, False, s.start_pose)
         if s.rec is not None:
@@ -663,6 +679,13 @@ def _die_if_asked(path: str | None) -> None:
 def _pool_worker(conn: Connection, spec_dict: dict, noise: bool, slots: int,
                  die: str | None = None) -> None:
     """Worker process: build the model once, then run jobs as they come, batch kept full."""
+    try:
+        _serve(conn, spec_dict, noise, slots, die)
+    except (EOFError, OSError, KeyboardInterrupt):
+        pass  # the parent is gone or stopping (Ctrl-C, kill -9): leave without a traceback
+
+
+def _serve(conn: Connection, spec_dict: dict, noise: bool, slots: int, die: str | None) -> None:
     engine = Lockstep(TaskSpec.from_config(spec_dict), noise=noise, slots=slots)
     conn.send(("ready", os.getpid()))
     while True:
@@ -818,8 +841,9 @@ class PoolEvaluator:
             deaths[k] = deaths.get(k, 0) + 1
             if deaths[k] >= self.MAX_DEATHS:
                 self.close()
-                raise RuntimeError(f"genome {k} of this generation killed {deaths[k]} "
-                                   "evaluation workers; see the log")
+                raise WorkersDied(f"genome {k} of this generation killed {deaths[k]} "
+                                  "evaluation workers (out of memory? see dmesg); fix the "
+                                  "cause, then continue the run with resume=RUN_DIR")
         queue.extendleft(reversed(lost))
         w.proc.join(timeout=1)
         w.conn.close()
@@ -858,11 +882,11 @@ class RayEvaluator:
         try:
             import ray
         except ImportError:
-            from .errors import UserError
-
             raise UserError("evaluator=ray needs Ray: pip install -e '.[distributed]'") from None
         self.ray = ray
         self._own = not ray.is_initialized()
+        if self._own and address:
+            check_ray_address(address)
         if self._own:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      ignore_reinit_error=True, **({} if address else {"num_cpus": workers}))
@@ -908,7 +932,8 @@ class RayEvaluator:
             except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError):
                 deaths += 1
                 if deaths > 3 * len(self.actors):
-                    raise RuntimeError("Ray evaluation actors keep dying; see the log") from None
+                    raise WorkersDied("Ray evaluation actors keep dying; see the Ray logs, "
+                                      "then continue the run with resume=RUN_DIR") from None
                 log.warning("a Ray evaluation actor died; starting a new one and redoing %d "
                             "evaluations", len(chunk))
                 chunks.appendleft(chunk)
@@ -949,6 +974,34 @@ class _RayWorker:
         return {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}
 
 
+#: Seconds to wait for a Ray cluster's address to answer before giving up (bounded: Ray itself
+#: retries for many minutes).
+RAY_CONNECT_TIMEOUT = 10.0
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """A `host:port` (or `ray://host:port`) Ray address must accept a TCP connection within
+    `timeout` s; UserError otherwise. `auto` and `local` are left to Ray."""
+    import socket
+
+    a = address.strip()
+    for prefix in ("ray://", "rayclient://"):
+        a = a.removeprefix(prefix)
+    if a in ("auto", "local") or "://" in a:
+        return
+    host, sep, port = a.rpartition(":")
+    if not sep or not port.isdigit() or not host or not 0 < int(port) < 65536:
+        raise UserError(f"ray_address={address!r} is not host:port (e.g. 127.0.0.1:6379 or "
+                        "ray://HOST:10001); fix it or leave ray_address unset")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise UserError(f"no Ray cluster answers at ray_address={address} ({reason}); start "
+                        "one with `ray start --head` or leave ray_address unset for a local "
+                        "Ray") from None
+
+
 def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
@@ -961,8 +1014,6 @@ def make_evaluator(spec: TaskSpec, workers: int = 0, kind: str = "pool",
     `slots` is the number of episodes each process steps together (default DEFAULT_SLOTS; a
     pool worker holds at most its share of the generation).
     """
-    from .errors import UserError
-
     n = default_workers() if workers <= 0 else workers
     if kind == "ray":
         return RayEvaluator(spec, n, ray_address, noise, slots)

@@ -26,10 +26,12 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from .config import TaskSpec, compose, to_dict
+from .config import TaskSpec, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
+from .files import load_json_file, read_text_capped
+from .safety import RunLock, config_fingerprint, validate_checkpoint
 
 OUTPUTS = ["motor_left", "motor_right"]
 CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
@@ -61,31 +63,19 @@ def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool
 
 
 def ens3_config(cfg: dict[str, Any]) -> ENS3Config:
-    schedule: dict[int, dict[str, Any]] = {}
-    for entry in cfg.get("schedule") or []:
-        entry = dict(entry)
-        if "generation" not in entry:
-            raise UserError(f"schedule entry {entry} needs a 'generation' key")
-        schedule[int(entry.pop("generation"))] = entry
     return ENS3Config.from_mapping({
         "population": cfg["population"],
         "pressure": cfg["selection"]["pressure"],
         "variation": cfg["variation"],
-        "schedule": schedule,
+        "schedule": cfg.get("schedule"),  # list or mapping form, parsed and checked there
         "neuron_cost": cfg["costs"]["neuron"],
         "synapse_cost": cfg["costs"]["synapse"],
     })
 
 
 def check_config(cfg: dict[str, Any]) -> None:
-    for key in ("seed", "generations", "workers"):
-        v = cfg[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise UserError(f"{key}={v!r} must be a whole number >= 0")
-    if cfg["generations"] < 1:
-        raise UserError("generations must be at least 1")
-    if cfg["evaluator"] not in ("pool", "ray"):
-        raise UserError(f"evaluator={cfg['evaluator']!r} unknown; use pool or ray")
+    """The whole config against the schema of ens3_mj.config (types, ranges, dead keys)."""
+    validate_config(cfg, "config")
 
 
 def print_help(task: str) -> None:
@@ -103,6 +93,7 @@ class RunDir:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.genomes = path / "genomes"
+        self.fingerprint: str | None = None  # of the config, kept in every checkpoint
 
     @property
     def checkpoint(self) -> Path:
@@ -125,21 +116,21 @@ class RunDir:
         f = self.path / "config.yaml"
         if not f.is_file():
             raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
+        text = read_text_capped(f, "config")
         try:
-            return to_dict(OmegaConf.load(f))
+            cfg = to_dict(OmegaConf.create(text))
+        except RecursionError:
+            raise UserError(f"{f} is nested too deeply to be a config; restore it") from None
         except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
             raise UserError(f"{f} is not a valid config ({' '.join(str(exc).split())})") from None
+        return validate_config(cfg, str(f))
 
     def load_checkpoint(self) -> dict[str, Any]:
         f = self.checkpoint
         if not f.is_file():
             raise UserError(f"{self.path} has no checkpoint.json; start the run again without "
                             "resume=")
-        try:
-            ck = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise UserError(f"checkpoint {f} is corrupt ({exc}); restore it or start a new "
-                            "run") from None
+        ck = load_json_file(f, "checkpoint")
         if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
             raise UserError(f"{f} is not an ens3-mj checkpoint")
         if ck.get("version") != CHECKPOINT_VERSION:
@@ -160,8 +151,9 @@ class RunDir:
                           _csv(["generation", "wall_s", "evals_per_s"], timing))
         ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
               "generation": result.generation + 1, "state": state, "history": history,
-              "timing": timing, "best": best}
-        atomic_write_text(self.checkpoint, json.dumps(ck))
+              "timing": timing, "best": best, "config_sha256": self.fingerprint}
+        # allow_nan=False: a checkpoint never holds NaN or Infinity (not JSON)
+        atomic_write_text(self.checkpoint, json.dumps(ck, allow_nan=False))
 
 
 def _csv(columns: list[str], rows: list[dict]) -> str:
@@ -207,6 +199,9 @@ def main(argv: list[str]) -> int:
     if resume is not None:
         run = RunDir(Path(resume))
         cfg = run.load_config()
+        lock = RunLock(run.path)
+        lock.acquire(create=False)
+        fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         bad = [o for o in overrides if o.split("=", 1)[0].split(".")[0] not in RESUME_KEYS]
         if bad:
             raise UserError(f"resume cannot change {bad[0]!r} (it would change the history); "
@@ -217,11 +212,19 @@ def main(argv: list[str]) -> int:
             merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(overrides))
             cfg = to_dict(merged)
         ck = run.load_checkpoint()
+        if ck.get("config_sha256") not in (None, fingerprint):
+            raise UserError(f"{run.path / 'config.yaml'} was changed after the checkpoint was "
+                            "written (its fingerprint differs); restore it, and change only "
+                            f"{', '.join(sorted(RESUME_KEYS))} on the command line")
     else:
-        cfg = to_dict(compose(task or "light", overrides))
+        cfg = to_dict(compose("light" if task is None else task, overrides))
         out = cfg.get("out") or f"runs/{cfg['task']}-seed{cfg['seed']}"
         cfg["out"] = out
+        check_config(cfg)
         run = RunDir(Path(out))
+        lock = RunLock(run.path)
+        lock.acquire(create=True)
+        fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         if run.checkpoint.exists():
             raise UserError(f"{out} already holds a run; continue it with resume={out} or "
                             "choose another out=DIR")
@@ -229,18 +232,36 @@ def main(argv: list[str]) -> int:
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
     algo_cfg = ens3_config(cfg)
+    run.fingerprint = fingerprint
     if ck is None:
         algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
-        run.create(cfg)
+        _writing(run, "config.yaml", run.create, cfg)
     else:
-        algo = ENS3.from_state_dict(ck["state"])
+        validate_checkpoint(ck, cfg, spec.input_labels, OUTPUTS, HISTORY_COLUMNS)
+        try:
+            algo = ENS3.from_state_dict(ck["state"])
+        except (ValueError, OverflowError) as exc:
+            raise UserError(f"checkpoint {run.checkpoint} holds a bad state ({exc}); the "
+                            "checkpoint is corrupt: restore it or start a new run") from None
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
-        run.create(cfg)
+        _writing(run, "config.yaml", run.create, cfg)
         print(f"resuming {run.path} at generation {algo.generation}", file=sys.stderr)
     return evolve(cfg, spec, algo, run, history, timing, best)
+
+
+def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
+    """Run `write`; a full disk or a read-only folder is one line (the checkpoint on disk
+    stays the last complete one: it is written last, atomically)."""
+    try:
+        write(*args)
+    except OSError as exc:
+        kept = ("; the checkpoint of the last finished generation is intact: free space and "
+                f"continue with resume={run.path}") if run.checkpoint.exists() else ""
+        raise UserError(f"cannot write {what} in {run.path} ({exc.strerror or exc}){kept}"
+                        ) from None
 
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history: list[dict],
@@ -269,7 +290,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
             if result.best_fitness > best["fitness"]:
                 best = {"generation": result.generation, "fitness": result.best_fitness,
                         "genome": result.best_genome.to_dict()}
-            run.write_generation(history, timing, result, best, algo.state_dict())
+            _writing(run, f"generation {result.generation}", run.write_generation,
+                     history, timing, result, best, algo.state_dict())
             replay = None
             if replayer is not None and recorder.replay_due(result.generation):
                 replay = replayer.run(result.best_genome, seed, trace=True)
@@ -282,8 +304,12 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                   f"{len(genomes) / wall:6.1f} eval/s  "
                   f"ETA {_fmt_eta(per_gen * (generations - algo.generation))}", flush=True)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
-              f"python -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
+        if run.checkpoint.exists():
+            print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
+                  f"python -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
+        else:
+            print("\ninterrupted before generation 0 finished: nothing was checkpointed, so "
+                  "there is nothing to resume; start the run again", file=sys.stderr)
         return 130
     finally:
         evaluator.close()

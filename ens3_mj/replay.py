@@ -23,14 +23,15 @@ end to end: start k begins at step k * (steps + 1)); see docs/rerun.md.
 from __future__ import annotations
 
 import csv
-import json
+import io
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .config import TaskSpec, compose, to_dict
+from .config import MAX_SEED, MAX_STEPS, TaskSpec, compose, to_dict
 from .errors import UserError, run_cli
+from .files import loads_json, read_text_capped
 
 KEYS = ("generation", "task", "seed", "starts", "steps", "out", "spawn")
 PATH_COLORS = [(40, 120, 220), (228, 26, 28), (77, 175, 74), (152, 78, 163), (255, 127, 0),
@@ -49,13 +50,16 @@ class ReplayArgs:
     spawn: bool = False
 
 
-def _whole(key: str, value: str, minimum: int) -> int:
+MAX_STARTS = 1000
+
+
+def _whole(key: str, value: str, minimum: int, maximum: int = 10**9) -> int:
     try:
         n = int(value)
-    except ValueError:
-        raise UserError(f"{key}={value!r} must be a whole number >= {minimum}") from None
-    if n < minimum:
-        raise UserError(f"{key}={value!r} must be a whole number >= {minimum}")
+    except (TypeError, ValueError):
+        n = minimum - 1
+    if not minimum <= n <= maximum:
+        raise UserError(f"{key}={value!r} must be a whole number in [{minimum}, {maximum}]")
     return n
 
 
@@ -74,11 +78,11 @@ def parse_args(argv: list[str]) -> ReplayArgs:
         if key == "generation":
             args.generation = _whole(key, value, 0)
         elif key == "seed":
-            args.seed = _whole(key, value, 0)
+            args.seed = _whole(key, value, 0, MAX_SEED)
         elif key == "starts":
-            args.starts = _whole(key, value, 1)
+            args.starts = _whole(key, value, 1, MAX_STARTS)
         elif key == "steps":
-            args.steps = _whole(key, value, 1)
+            args.steps = _whole(key, value, 1, MAX_STEPS)
         elif key == "task":
             args.task = value
         elif key == "out":
@@ -96,15 +100,23 @@ def _history(run_dir: Path) -> dict[int, dict[str, str]]:
     f = run_dir / "history.csv"
     if not f.is_file():
         return {}
-    with f.open(newline="") as fh:
-        return {int(r["generation"]): r for r in csv.DictReader(fh)}
+    text = read_text_capped(f, "history")
+    try:
+        return {int(r["generation"]): r for r in csv.DictReader(io.StringIO(text))}
+    except (KeyError, TypeError, ValueError, csv.Error):
+        raise UserError(f"{f} is corrupt (a row without a whole-number generation); restore "
+                        "it, or give seed=S") from None
 
 
 def _best_generation(run_dir: Path) -> int | None:
-    try:
-        return int(json.loads((run_dir / "checkpoint.json").read_text())["best"]["generation"])
-    except (OSError, ValueError, KeyError, TypeError):
+    f = run_dir / "checkpoint.json"
+    if not f.is_file():
         return None
+    try:
+        g = loads_json(read_text_capped(f, "checkpoint"), f"checkpoint {f}")["best"]["generation"]
+    except (KeyError, TypeError):
+        return None
+    return g if isinstance(g, int) and not isinstance(g, bool) and g >= 0 else None
 
 
 def locate_genome(args: ReplayArgs) -> tuple[Path, int | None]:
@@ -158,6 +170,13 @@ def main(argv: list[str]) -> int:
 
     genome = Genome.load(genome_file)
     spec = replay_spec(cfg, args)
+    if genome.n_outputs != 2:
+        raise UserError(f"{genome_file} has {genome.n_outputs} outputs but the robot has 2 "
+                        "motors (motor_left, motor_right); replay a genome evolved by ens3-mj")
+    max_hidden = int(cfg["variation"]["max_hidden"])
+    if genome.n_hidden > max_hidden:
+        raise UserError(f"{genome_file} has {genome.n_hidden} hidden neurons, more than the "
+                        f"run's variation.max_hidden={max_hidden}; it is not from this run")
     if list(genome.inputs) != spec.input_labels:
         raise UserError(f"{genome_file} has {genome.n_inputs} inputs but task={spec.name} feeds "
                         f"{len(spec.input_labels)} ({'+'.join(spec.inputs)}); pick a task with "
@@ -165,7 +184,10 @@ def main(argv: list[str]) -> int:
     seed = args.seed
     if seed is None:
         row = _history(args.run_dir).get(generation) if generation is not None else None
-        seed = int(row["episode_seed"]) if row else int(cfg["seed"])
+        seed = _whole("episode_seed", row["episode_seed"], 0, MAX_SEED) if row else cfg["seed"]
+    if seed + args.starts - 1 > MAX_SEED:
+        raise UserError(f"seed={seed} with starts={args.starts} runs past the largest episode "
+                        f"seed {MAX_SEED}; give a smaller seed=")
     out = args.out
     if out is None:
         stem = "replay_best" if args.generation is None else f"replay_gen_{args.generation:04d}"

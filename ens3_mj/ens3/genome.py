@@ -21,6 +21,14 @@ from ens3_mj.errors import UserError
 FORMAT = "ens3-mj-genome"
 VERSION = 1
 
+#: Limits of a genome read from a file or a checkpoint: with |w|, |bias| <= WEIGHT_LIMIT and
+#: inputs and tanh outputs in [-1, 1], no activation can overflow a float64; MAX_HIDDEN and
+#: MAX_SYNAPSES bound the dense matrices a rollout allocates (~8 MB per episode at the limit).
+WEIGHT_LIMIT = 1e6
+MAX_HIDDEN = 1000
+MAX_SYNAPSES = 2**20
+MAX_UNITS = 256  # inputs or outputs
+
 _TOP_KEYS = ("format", "version", "inputs", "outputs", "hidden", "synapses", "next_id")
 _OPTIONAL_KEYS = ("meta",)
 
@@ -208,22 +216,10 @@ class Genome:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Genome:
         """Read and validate a genome file."""
+        from ens3_mj.files import load_json_file
+
         path = Path(path)
-        where = f"genome {path}"
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise UserError(f"genome file {path} not found; check the path") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UserError(f"{where}: cannot be read ({exc}); check the file") from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise UserError(
-                f"{where}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno}); "
-                "fix or regenerate the file"
-            ) from None
-        return _parse(d, where)
+        return _parse(load_json_file(path, "genome file"), f"genome {path}")
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -297,8 +293,9 @@ def _field(e: dict[str, Any], key: str, what: str, where: str, kind: str) -> Any
     v = e[key]
     if kind == "int" and not _is_int(v):
         _fail(where, f"{what} '{key}' must be an integer, got {v!r}")
-    if kind == "num" and not _is_finite(v):
-        _fail(where, f"{what} '{key}' must be a finite number, got {v!r}")
+    if kind == "num" and (not _is_finite(v) or abs(v) > WEIGHT_LIMIT):
+        _fail(where, f"{what} '{key}' must be a finite number in [-{WEIGHT_LIMIT:g}, "
+              f"{WEIGHT_LIMIT:g}], got {v!r}")
     if kind == "str" and (not isinstance(v, str) or not v):
         _fail(where, f"{what} '{key}' must be a non-empty string, got {v!r}")
     return v
@@ -326,6 +323,10 @@ def _parse(d: Any, where: str) -> Genome:
         if key not in _TOP_KEYS and key not in _OPTIONAL_KEYS:
             _fail(where, f"unknown key {key!r}")
 
+    for key, most in (("inputs", MAX_UNITS), ("outputs", MAX_UNITS), ("hidden", MAX_HIDDEN),
+                      ("synapses", MAX_SYNAPSES)):
+        if isinstance(d[key], list) and len(d[key]) > most:
+            _fail(where, f"'{key}' has {len(d[key])} entries, more than the limit {most}")
     inputs: list[str] = []
     for k, e in enumerate(_entries(d, "inputs", where)):
         nid = _field(e, "id", f"input {k}", where, "int")
