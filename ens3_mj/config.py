@@ -229,7 +229,8 @@ def check_value(key: str, rule: Rule, v: Any) -> None:
             _fail_key(key, f"must be one of {', '.join(rule.choices)}", v, rule.hint)
     if k in ("int", "float") and ((rule.lo is not None and v < rule.lo)
                                   or (rule.hi is not None and v > rule.hi)):
-        _fail_key(key, f"must be{rng}", v, rule.hint)
+        what = "a whole number" if k == "int" else "a number"
+        _fail_key(key, f"must be {what}{rng}", v, rule.hint)
     if rule.check is not None:
         rule.check(key, v)
 

@@ -192,6 +192,14 @@ def _fmt_eta(seconds: float) -> str:
 
 
 def main(argv: list[str]) -> int:
+    lock = RunLock(None)
+    try:
+        return _main(argv, lock)
+    finally:
+        lock.release()  # the kernel would at exit; main() may run in a longer-lived process
+
+
+def _main(argv: list[str], lock: RunLock) -> int:
     task, resume, overrides, help_ = parse_args(argv)
     if help_:
         print_help(task or "light")
@@ -199,8 +207,7 @@ def main(argv: list[str]) -> int:
     if resume is not None:
         run = RunDir(Path(resume))
         cfg = run.load_config()
-        lock = RunLock(run.path)
-        lock.acquire(create=False)
+        lock.acquire(run.path, create=False)
         fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         bad = [o for o in overrides if o.split("=", 1)[0].split(".")[0] not in RESUME_KEYS]
         if bad:
@@ -222,8 +229,7 @@ def main(argv: list[str]) -> int:
         cfg["out"] = out
         check_config(cfg)
         run = RunDir(Path(out))
-        lock = RunLock(run.path)
-        lock.acquire(create=True)
+        lock.acquire(run.path, create=True)
         fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         if run.checkpoint.exists():
             raise UserError(f"{out} already holds a run; continue it with resume={out} or "

@@ -25,14 +25,15 @@ class RunLock:
     run never leaves the folder stuck; the file only says which pid held it last.
     """
 
-    def __init__(self, run_dir: Path) -> None:
-        self.path = Path(run_dir) / LOCK_NAME
+    def __init__(self, run_dir: Path | None = None) -> None:
+        self.run_dir = run_dir
         self.fd: int | None = None
 
-    def acquire(self, create: bool) -> None:
-        """Take the lock (creating the folder if `create`); UserError if another process has
-        it or the folder cannot be made."""
-        folder = self.path.parent
+    def acquire(self, run_dir: Path | None = None, create: bool = True) -> None:
+        """Take the lock of `run_dir` (creating the folder if `create`); UserError if another
+        process holds it or the folder cannot be made."""
+        folder = self.run_dir = Path(run_dir or self.run_dir)
+        self.path = folder / LOCK_NAME
         try:
             if create:
                 folder.mkdir(parents=True, exist_ok=True)

@@ -117,7 +117,7 @@ def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["task=swimming"], "unknown task 'swimming'; known tasks:"),
-    (["task=light", "population=1"], "population must be a whole number >= 2"),
+    (["task=light", "population=1"], "population=1 must be a whole number in [2,"),
     (["task=light", "seed=="], "bad override"),
     (["task=light", "nonsense=3"], "bad override: Could not override 'nonsense'"),
     (["resume=/nonexistent/run"], "holds no run"),

@@ -183,8 +183,8 @@ def test_from_dict_rejects_with_a_precise_message(name, change, message):
 def test_load_reports_nan_in_file(tmp_path):
     p = tmp_path / "best.json"
     p.write_text(json.dumps(_base()).replace('"weight": 1.5', '"weight": NaN'))
-    with pytest.raises(UserError, match=r"best.json: synapse 0 'weight' must be a finite number"):
-        Genome.load(p)
+    with pytest.raises(UserError, match=r"best.json: holds the non-JSON number NaN"):
+        Genome.load(p)  # refused by the strict JSON reader (ens3_mj.files)
 
 
 def test_load_reports_broken_json_and_missing_file(tmp_path):
