@@ -31,7 +31,7 @@ from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .files import load_json_file, read_text_capped
-from .safety import RunLock, config_fingerprint, validate_checkpoint
+from .safety import RunLock, check_fingerprint, config_fingerprint, validate_checkpoint
 
 OUTPUTS = ["motor_left", "motor_right"]
 CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
@@ -76,6 +76,8 @@ def ens3_config(cfg: dict[str, Any]) -> ENS3Config:
 def check_config(cfg: dict[str, Any]) -> None:
     """The whole config against the schema of ens3_mj.config (types, ranges, dead keys)."""
     validate_config(cfg, "config")
+    TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
+    ens3_config(cfg)
 
 
 def print_help(task: str) -> None:
@@ -219,10 +221,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
             merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(overrides))
             cfg = to_dict(merged)
         ck = run.load_checkpoint()
-        if ck.get("config_sha256") not in (None, fingerprint):
-            raise UserError(f"{run.path / 'config.yaml'} was changed after the checkpoint was "
-                            "written (its fingerprint differs); restore it, and change only "
-                            f"{', '.join(sorted(RESUME_KEYS))} on the command line")
+        check_fingerprint(ck, fingerprint, run.path / "config.yaml", RESUME_KEYS)
     else:
         cfg = to_dict(compose("light" if task is None else task, overrides))
         out = cfg.get("out") or f"runs/{cfg['task']}-seed{cfg['seed']}"

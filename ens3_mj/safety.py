@@ -71,6 +71,21 @@ def config_fingerprint(cfg: dict[str, Any], ignore: Iterable[str]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def check_fingerprint(ck: dict[str, Any], fingerprint: str, config: Path,
+                      resume_keys: Iterable[str]) -> None:
+    """Refuse a resume whose config.yaml is not the one the checkpoint was written under (a
+    checkpoint without a fingerprint predates them and is taken as it is)."""
+    fp = ck.get("config_sha256")
+    if fp is None:
+        return
+    if not isinstance(fp, str) or len(fp) != 64 or fp.strip("0123456789abcdef"):
+        raise _bad("config_sha256", f"is {_short(fp)}, not a sha256 hex digest")
+    if fp != fingerprint:
+        raise UserError(f"{config} was changed after the checkpoint was written (its "
+                        "fingerprint differs); restore it, and change only "
+                        f"{', '.join(sorted(resume_keys))} on the command line")
+
+
 # -- checkpoint fields ---------------------------------------------------------------------
 
 def _bad(where: str, what: str) -> UserError:
@@ -198,6 +213,3 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
             raise _bad("state.pending.protected", "holds a value that is not true or false")
         for k, g in enumerate(genomes):
             _genome(g, f"state.pending.genomes[{k}]", inputs, outputs, max_hidden)
-    fp = ck.get("config_sha256")
-    if fp is not None and (not isinstance(fp, str) or len(fp) != 64):
-        raise _bad("config_sha256", f"is {_short(fp)}, not a sha256 hex digest")

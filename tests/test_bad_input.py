@@ -165,7 +165,8 @@ def _raw_inf(text: str) -> str:
 def _other_locker(run: Path) -> subprocess.Popen:
     """Another process holding the run's lock (as a running evolve does)."""
     code = ("import fcntl, os, sys, time; fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT); "
-            "fcntl.flock(fd, fcntl.LOCK_EX); os.write(fd, b'4242'); print('held', flush=True); "
+            "fcntl.flock(fd, fcntl.LOCK_EX); os.ftruncate(fd, 0); os.write(fd, b'4242'); "
+            "print('held', flush=True); "
             "time.sleep(60)")
     p = subprocess.Popen([sys.executable, "-c", code, str(run / LOCK_NAME)],
                          stdout=subprocess.PIPE, text=True)
@@ -196,7 +197,7 @@ CASES: list[tuple] = [
     ("noise-light-abc", E, [*SMALL, "robot.noise.light=abc", OUT], None, 2,
      "robot.noise.light='abc'"),
     ("noise-proximity-neg", E, [*SMALL, "robot.noise.proximity=-5", OUT], None, 2,
-     "robot.noise.proximity=-5 must be in [0, 1]"),
+     "robot.noise.proximity=-5 must be a number in [0, 1]"),
     ("max-speed-0", E, [*SMALL, "robot.max_speed=0", OUT], None, 2, "robot.max_speed=0"),
     ("quantize-abc", E, [*SMALL, "robot.quantize_speed=abc", OUT], None, 2,
      "robot.quantize_speed='abc' must be true or false"),
@@ -207,8 +208,9 @@ CASES: list[tuple] = [
     ("fitness-dead", E, ["task=light", "+fitness.delta=1", OUT], None, 2,
      "fitness.delta=1 is not a known key"),
     ("no-gamma", E, ["task=light", "~fitness.gamma", OUT], None, 2, "light fitness needs"),
-    ("arena-neg", E, [*SMALL, "arena.size=-1", OUT], None, 2, "arena.size=-1 must be in"),
-    ("arena-tiny", E, [*SMALL, "arena.size=0.05", OUT], None, 2, "arena.size=0.05 must be in"),
+    ("arena-neg", E, [*SMALL, "arena.size=-1", OUT], None, 2, "arena.size=-1 must be a number in"),
+    ("arena-tiny", E, [*SMALL, "arena.size=0.05", OUT], None, 2,
+     "arena.size=0.05 must be a number in"),
     ("arena-no-room", E, [*SMALL, "arena.size=0.12", OUT], None, 2, "leaves no room"),
     ("arena-abc", E, [*SMALL, "arena.size=abc", OUT], None, 2, "arena.size='abc'"),
     ("obstacle-shape", E, [*SMALL, "arena.obstacles=[{shape:foo}]", OUT], None, 2,
@@ -365,7 +367,7 @@ def test_bad_input(case, base_run, tmp_path):
     before = _tree_hash(run)
     try:
         t0 = time.monotonic()
-        r = _cli(module, *[a.format(run=run) for a in args])
+        r = _cli(module, *[a.replace("{run}", str(run)) for a in args])
         wall = time.monotonic() - t0
     finally:
         if isinstance(held, subprocess.Popen):
@@ -476,25 +478,37 @@ def test_orphaned_workers_leave_quietly(tmp_path):
 # -- non-finite network outputs -------------------------------------------------------------
 
 def _nan_genome() -> Genome:
-    """Finite weights whose sum overflows: 1e308 + 1e308 = inf, inf - inf = NaN at the motors.
+    """Finite weights of 1e308 (issue 14, item 4): 16 hidden units at +1 feed each motor with
+    alternating +-1e308, so the vectorised sums hit +inf and -inf and the motors get NaN.
     (Genome files refuse such weights; this one is built in memory to reach the evaluator.)"""
     g = Genome.initial([f"ir{i}" for i in range(8)], ["motor_left", "motor_right"])
-    g.bias[8] = g.bias[9] = 1e308
-    g.synapses[(8, 8)] = g.synapses[(9, 9)] = 1e308
-    g.synapses[(8, 9)] = g.synapses[(9, 8)] = -1e308
-    g.hidden = []
+    for k in range(16):
+        h = g.next_id
+        g.next_id += 1
+        g.hidden.append(h)
+        g.bias[h] = 1e308
+        for t in (8, 9):
+            g.synapses[(h, t)] = 1e308 if k % 2 == 0 else -1e308
     return g
 
 
 def test_nan_outputs_fail_the_rollout(caplog):
-    from ens3_mj.config import TaskSpec
+    import numpy as np
 
+    from ens3_mj.config import TaskSpec
+    from ens3_mj.ens3.network import Network
+
+    net = Network(_nan_genome())
+    with np.errstate(all="ignore"):
+        outs = [net.step(np.zeros(8)).copy() for _ in range(3)]
+    if np.isfinite(outs).all():
+        pytest.skip("this BLAS sums the row in one accumulator: no NaN to test with")
     spec = TaskSpec.from_config(to_dict(compose("obstacle", ["steps=50"])))
     good = Genome.initial([f"ir{i}" for i in range(8)], ["motor_left", "motor_right"])
     with caplog.at_level("WARNING", logger="ens3_mj.evaluator"):
         res = Rollout(spec).run(_nan_genome(), 3, trace=True)
         batch = LocalEvaluator(spec).run([good, _nan_genome(), good], 3)
-    assert res.failed and res.fitness == worst_fitness(spec) and res.steps < 50
+    assert res.failed and res.fitness == worst_fitness(spec) and res.steps <= 3
     assert [r.failed for r in batch] == [False, True, False]
     assert batch[0].fitness == batch[2].fitness  # the failed neighbour did not disturb them
     assert "scored as failed" in caplog.text
@@ -523,13 +537,14 @@ def test_full_disk_is_one_line_and_keeps_the_checkpoint(tmp_path):
         r = _cli("evolve", *SMALL, "generations=1", f"out={out}")
         assert r.returncode == 0, r.stderr
         good = (out / "checkpoint.json").read_bytes()
-        with open(mnt / "filler", "wb") as fh:  # fill every free byte
-            try:
-                while True:
-                    fh.write(b"\0" * 4096)
-                    fh.flush()
-            except OSError:
+        fd = os.open(mnt / "filler", os.O_WRONLY | os.O_CREAT)
+        try:  # fill every free byte
+            while os.write(fd, b"\0" * 4096):
                 pass
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
         r = _cli("evolve", f"resume={out}", "generations=3")
         assert r.returncode == 2, r.stderr
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
