@@ -694,8 +694,15 @@ def _serve(conn: Connection, spec_dict: dict, noise: bool, slots: int, die: str 
             if msg[0] == "jobs":
                 _die_if_asked(die)
                 _, seed, jobs = msg
+                refused = []
                 for key, gd in jobs:
-                    engine.submit(key, Genome.from_dict(gd), seed)
+                    try:
+                        engine.submit(key, Genome.from_dict(gd), seed)
+                    except UserError:  # beyond the genome limits (built in memory): it fails
+                        refused.append((key, _pack(RolloutResult(worst_fitness(engine.spec), 0,
+                                                                 False, True))))
+                if refused:
+                    conn.send(("done", refused))
             elif msg[0] == "stats":
                 conn.send(("stats", {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}))
             else:  # "stop"

@@ -509,6 +509,15 @@ def test_nan_outputs_fail_the_rollout(caplog):
         res = Rollout(spec).run(_nan_genome(), 3, trace=True)
         batch = LocalEvaluator(spec).run([good, _nan_genome(), good], 3)
     assert res.failed and res.fitness == worst_fitness(spec) and res.steps <= 3
+    from ens3_mj.evaluator import PoolEvaluator
+
+    pool = PoolEvaluator(spec, 2)  # the genome travels as a file dict: beyond the limits
+    try:
+        pooled = pool.run([good, _nan_genome(), good], 3)
+    finally:
+        pool.close()
+    assert [r.failed for r in pooled] == [False, True, False]
+    assert pooled[1].fitness == worst_fitness(spec) and pooled[0].fitness == batch[0].fitness
     assert [r.failed for r in batch] == [False, True, False]
     assert batch[0].fitness == batch[2].fitness  # the failed neighbour did not disturb them
     assert "scored as failed" in caplog.text
