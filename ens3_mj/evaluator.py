@@ -981,15 +981,22 @@ class _RayWorker:
         return {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}
 
 
-#: Seconds to wait for a Ray cluster's address to answer before giving up (bounded: Ray itself
-#: retries for many minutes).
-RAY_CONNECT_TIMEOUT = 10.0
+#: Seconds to wait for a Ray cluster's address to accept a connection, then for a Ray driver
+#: to connect to it, before giving up (Ray itself retries for many minutes).
+RAY_CONNECT_TIMEOUT = 5.0
+RAY_INIT_TIMEOUT = 20.0
+_RAY_PROBE = ("import sys, ray; ray.init(address=sys.argv[1], include_dashboard=False, "
+              "log_to_driver=False); ray.shutdown()")
 
 
-def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT,
+                      init_timeout: float = RAY_INIT_TIMEOUT) -> None:
     """A `host:port` (or `ray://host:port`) Ray address must accept a TCP connection within
-    `timeout` s; UserError otherwise. `auto` and `local` are left to Ray."""
+    `timeout` s and a Ray driver (a probe process, killed when late) within `init_timeout`
+    s; UserError otherwise. `auto` and `local` are left to Ray."""
     import socket
+    import subprocess
+    import sys
 
     a = address.strip()
     for prefix in ("ray://", "rayclient://"):
@@ -1007,6 +1014,17 @@ def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> Non
         raise UserError(f"no Ray cluster answers at ray_address={address} ({reason}); start "
                         "one with `ray start --head` or leave ray_address unset for a local "
                         "Ray") from None
+    try:
+        probe = subprocess.run([sys.executable, "-c", _RAY_PROBE, address], capture_output=True,
+                               text=True, timeout=init_timeout)
+    except subprocess.TimeoutExpired:
+        raise UserError(f"ray_address={address} accepts connections but no Ray cluster "
+                        f"answered within {init_timeout:g} s; check the address and port (the "
+                        "GCS port, 6379 by default) or leave ray_address unset") from None
+    if probe.returncode != 0:
+        last = (probe.stderr.strip().splitlines() or ["no message"])[-1]
+        raise UserError(f"cannot connect to Ray at ray_address={address} ({last[:200]}); check "
+                        "the cluster or leave ray_address unset")
 
 
 def default_workers() -> int:

@@ -475,6 +475,28 @@ def test_orphaned_workers_leave_quietly(tmp_path):
     assert "Traceback" not in err and "EOFError" not in err, err
 
 
+def test_ray_address_that_is_not_ray_is_bounded(tmp_path):
+    """A port that accepts connections but is no Ray cluster: Ray alone would retry for
+    minutes; the probe gives up within RAY_INIT_TIMEOUT (20 s)."""
+    import socket
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(16)
+    port = srv.getsockname()[1]
+    try:
+        t0 = time.monotonic()
+        r = _cli("evolve", *SMALL, "evaluator=ray", f"ray_address=127.0.0.1:{port}",
+                 f"out={tmp_path}/run")
+        wall = time.monotonic() - t0
+    finally:
+        srv.close()
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(lines) == 1 and "no Ray cluster answered within" in lines[0], r.stderr
+    assert wall < 35, wall
+
+
 # -- non-finite network outputs -------------------------------------------------------------
 
 def _nan_genome() -> Genome:
