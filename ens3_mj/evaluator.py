@@ -410,7 +410,7 @@ class Lockstep:
         # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
         # wheel speeds, lamps
         motors = S[:, c0:c0 + 2]
-        if not np.isfinite(motors[act]).all():
+        if not np.isfinite(motors).all():  # all rows: idle ones hold finite leftovers
             self._fail_non_finite(act, motors)
         speed = motors * ep.max_speed
         if ep.quantize:
@@ -523,6 +523,7 @@ class Lockstep:
         for i in act:
             if not np.isfinite(motors[i]).all():
                 motors[i] = 0.0
+                self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
                 self.slots[i].failed = True
 
     def _release(self, s: _Slot, i: int) -> None:
