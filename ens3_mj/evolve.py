@@ -35,10 +35,12 @@ from omegaconf import OmegaConf
 from . import runinfo
 from .cli import emit
 from .cli import print_help as cli_help
-from .config import TaskSpec, compose, to_dict
+from .config import TaskSpec, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
+from .files import load_json_file, read_text_capped
+from .safety import RunLock, check_fingerprint, config_fingerprint, validate_checkpoint
 
 OUTPUTS = ["motor_left", "motor_right"]
 CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
@@ -70,32 +72,22 @@ def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool
 
 
 def ens3_config(cfg: dict[str, Any]) -> ENS3Config:
-    schedule: dict[int, dict[str, Any]] = {}
-    for entry in cfg.get("schedule") or []:
-        entry = dict(entry)
-        if "generation" not in entry:
-            raise UserError(f"schedule entry {entry} needs a 'generation' key")
-        schedule[int(entry.pop("generation"))] = entry
     return ENS3Config.from_mapping({
         "population": cfg["population"],
         "pressure": cfg["selection"]["pressure"],
         "selection": cfg["selection"].get("method", "rank"),
         "variation": cfg["variation"],
-        "schedule": schedule,
+        "schedule": cfg.get("schedule"),  # list or mapping form, parsed and checked there
         "neuron_cost": cfg["costs"]["neuron"],
         "synapse_cost": cfg["costs"]["synapse"],
     })
 
 
 def check_config(cfg: dict[str, Any]) -> None:
-    for key in ("seed", "generations", "workers"):
-        v = cfg[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise UserError(f"{key}={v!r} must be a whole number >= 0")
-    if cfg["generations"] < 1:
-        raise UserError("generations must be at least 1")
-    if cfg["evaluator"] not in ("pool", "ray"):
-        raise UserError(f"evaluator={cfg['evaluator']!r} unknown; use pool or ray")
+    """The whole config against the schema of ens3_mj.config (types, ranges, dead keys)."""
+    validate_config(cfg, "config")
+    TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
+    ens3_config(cfg)
 
 
 def print_help(task: str) -> int:
@@ -112,6 +104,7 @@ class RunDir:
         self.genomes = path / "genomes"
         self.provenance: dict[str, Any] = {}
         self.meta: dict[str, Any] = {}  # run id, task, seed: written into every genome file
+        self.fingerprint: str | None = None  # of the config, kept in every checkpoint
 
     @property
     def checkpoint(self) -> Path:
@@ -136,25 +129,24 @@ class RunDir:
         f = self.path / "config.yaml"
         if not f.is_file():
             raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
+        text = read_text_capped(f, "config")
         try:
-            cfg = to_dict(OmegaConf.load(f))
+            cfg = to_dict(OmegaConf.create(text))
+        except RecursionError:
+            raise UserError(f"{f} is nested too deeply to be a config; restore it") from None
         except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
             raise UserError(f"{f} is not a valid config ({' '.join(str(exc).split())})") from None
         # provenance says where the run came from, not what it is: never part of the config
         prov = cfg.pop("provenance", None) if isinstance(cfg, dict) else None
         self.provenance = prov if isinstance(prov, dict) else {}
-        return cfg
+        return validate_config(cfg, str(f))
 
     def load_checkpoint(self) -> dict[str, Any]:
         f = self.checkpoint
         if not f.is_file():
             raise UserError(f"{self.path} has no checkpoint.json; start the run again without "
                             "resume=")
-        try:
-            ck = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise UserError(f"checkpoint {f} is corrupt ({exc}); restore it or start a new "
-                            "run") from None
+        ck = load_json_file(f, "checkpoint")
         if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
             raise UserError(f"{f} is not an ens3-mj checkpoint")
         if ck.get("version") != CHECKPOINT_VERSION:
@@ -177,8 +169,9 @@ class RunDir:
                           _csv(["generation", "wall_s", "evals_per_s"], timing))
         ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
               "generation": result.generation + 1, "state": state, "history": history,
-              "timing": timing, "best": best}
-        atomic_write_text(self.checkpoint, json.dumps(ck))
+              "timing": timing, "best": best, "config_sha256": self.fingerprint}
+        # allow_nan=False: a checkpoint never holds NaN or Infinity (not JSON)
+        atomic_write_text(self.checkpoint, json.dumps(ck, allow_nan=False))
 
     def _with_meta(self, genome: Genome, generation: int, fitness: float,
                    task_fitness: float | None = None) -> Genome:
@@ -217,12 +210,22 @@ def history_row(r: GenerationResult) -> dict[str, Any]:
 # -- the run ---------------------------------------------------------------------------------
 
 def main(argv: list[str]) -> int:
+    lock = RunLock(None)
+    try:
+        return _main(argv, lock)
+    finally:
+        lock.release()  # the kernel would at exit; main() may run in a longer-lived process
+
+
+def _main(argv: list[str], lock: RunLock) -> int:
     task, resume, overrides, help_ = parse_args(argv)
     if help_:
         return print_help(task or "light")
     if resume is not None:
         run = RunDir(Path(resume))
         cfg = run.load_config()
+        lock.acquire(run.path, create=False)
+        fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         bad = [o for o in overrides if o.split("=", 1)[0].split(".")[0] not in RESUME_KEYS]
         if bad:
             raise UserError(f"resume cannot change {bad[0]!r} (it would change the history); "
@@ -233,12 +236,20 @@ def main(argv: list[str]) -> int:
             merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(overrides))
             cfg = to_dict(merged)
         ck = run.load_checkpoint()
+        check_fingerprint(ck, fingerprint, run.path / "config.yaml", RESUME_KEYS)
     else:
-        cfg = to_dict(compose(task or "light", overrides))
+        cfg = to_dict(compose("light" if task is None else task, overrides))
         claim = not cfg.get("out")
         out = cfg.get("out") or str(runinfo.default_out(cfg["task"], cfg["seed"]))
         cfg["out"] = out
-        run = RunDir(Path(out))
+        check_config(cfg)
+        if claim:  # the default folder is taken only now (input checked), atomically: no two
+            run = RunDir(runinfo.claim_default_out(cfg["task"], cfg["seed"]))  # runs share one
+            cfg["out"] = out = str(run.path)
+        else:
+            run = RunDir(Path(out))
+        lock.acquire(run.path, create=True)
+        fingerprint = config_fingerprint(cfg, RESUME_KEYS)
         if run.checkpoint.exists():
             raise UserError(f"{out} already holds a run; continue it with resume={out} or "
                             "choose another out=DIR")
@@ -246,16 +257,19 @@ def main(argv: list[str]) -> int:
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
     algo_cfg = ens3_config(cfg)
+    run.fingerprint = fingerprint
     if ck is None:
         algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
-        if claim:  # the default folder is taken only now, atomically: no two runs share one
-            run = RunDir(runinfo.claim_default_out(cfg["task"], cfg["seed"]))
-            cfg["out"] = str(run.path)
     else:
-        algo = ENS3.from_state_dict(ck["state"])
+        validate_checkpoint(ck, cfg, spec.input_labels, OUTPUTS, HISTORY_COLUMNS)
+        try:
+            algo = ENS3.from_state_dict(ck["state"])
+        except (ValueError, OverflowError) as exc:
+            raise UserError(f"checkpoint {run.checkpoint} holds a bad state ({exc}); the "
+                            "checkpoint is corrupt: restore it or start a new run") from None
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
     typed = [a for a in argv if not a.startswith(("task=", "resume="))]
     emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
@@ -267,8 +281,20 @@ def main(argv: list[str]) -> int:
         run.provenance["resumed"] = [*run.provenance.get("resumed", []),
                                      runinfo.resumed_entry(argv)]
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
-    run.create(cfg)
+    _writing(run, "config.yaml", run.create, cfg)
     return evolve(cfg, spec, algo, run, history, timing, best)
+
+
+def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
+    """Run `write`; a full disk or a read-only folder is one line (the checkpoint on disk
+    stays the last complete one: it is written last, atomically)."""
+    try:
+        write(*args)
+    except OSError as exc:
+        kept = ("; the checkpoint of the last finished generation is intact: free space and "
+                f"continue with resume={run.path}") if run.checkpoint.exists() else ""
+        raise UserError(f"cannot write {what} in {run.path} ({exc.strerror or exc}){kept}"
+                        ) from None
 
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history: list[dict],
@@ -300,7 +326,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
             if result.best_fitness > best["fitness"]:
                 best = {"generation": result.generation, "fitness": result.best_fitness,
                         "genome": result.best_genome.to_dict()}
-            run.write_generation(history, timing, result, best, algo.state_dict())
+            _writing(run, f"generation {result.generation}", run.write_generation,
+                     history, timing, result, best, algo.state_dict())
             replay = None
             if replayer is not None and recorder.replay_due(result.generation):
                 replay = replayer.run(result.best_genome, seed, trace=True)
@@ -310,8 +337,13 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
             emit(runinfo.progress_line(row, generations, len(genomes) / wall,
                                        per_gen * (generations - algo.generation)))
     except KeyboardInterrupt:
-        print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
-              f"{runinfo.tool('python')} -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
+        if run.checkpoint.exists():
+            print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
+                  f"{runinfo.tool('python')} -m ens3_mj.evolve resume={run.path}",
+                  file=sys.stderr)
+        else:
+            print("\ninterrupted before generation 0 finished: nothing was checkpointed, so "
+                  "there is nothing to resume; start the run again", file=sys.stderr)
         return 130
     finally:
         evaluator.close()
