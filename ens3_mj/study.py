@@ -188,7 +188,9 @@ def _config_of(plan: Plan) -> dict[str, Any]:
 
 
 def _strip(cfg: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in cfg.items() if k not in EXECUTION_KEYS}
+    """The config without how it was run: execution keys and the provenance block (where, when
+    and by which command a run was made says nothing about what it evolved)."""
+    return {k: v for k, v in cfg.items() if k not in EXECUTION_KEYS and k != "provenance"}
 
 
 def finished(run: Path, generations: int) -> bool:

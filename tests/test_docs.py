@@ -33,8 +33,8 @@ def test_docs_paths_named_in_code_and_docs_exist():
         if p.parent.name == "reference":  # quotes other projects' paths (Webots docs/...)
             continue
         for ref in re.findall(r"(?<![\w/.])(docs/[\w./-]+\.(?:md|png))", p.read_text()):
-            if "repro/" in ref or "calibration_light" in ref:  # written by commands on demand
-                continue
+            if "repro/" in ref or "study/" in ref or "calibration_light" in ref:  # written
+                continue  # by commands on demand (reproduce, study, calibrate)
             if not (ROOT / ref).exists():
                 missing.add(f"{p.relative_to(ROOT)}: {ref}")
     assert not missing, sorted(missing)
