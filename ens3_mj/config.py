@@ -368,7 +368,17 @@ def _inputs(key: str, v: Any) -> None:
 
 
 def _fitness(key: str, v: Any) -> None:
-    _fields(key, v, {n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}, ())
+    weights: dict[str, Rule | Callable[[str, Any], None]] = {
+        n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}
+    _fields(key, v, {**weights, "forward_only": Rule("bool")}, ())
+
+
+def _ir(key: str, v: Any) -> None:
+    from .sensors import MEASURED_IR_DEFAULTS
+
+    if v is None:
+        return
+    _fields(key, v, {n: Rule("float", 0.0, 1e4) for n in MEASURED_IR_DEFAULTS}, ())
 
 
 def _variation(key: str, v: Any) -> None:
@@ -417,6 +427,11 @@ SCHEMA: dict[str, Rule] = {
     "robot.noise.proximity": Rule("float", 0.0, 1.0),
     "robot.noise.proximity_floor": Rule("float", 0.0, 1023.0),
     "robot.noise.light": Rule("float", 0.0, 1.0),
+    "robot.noise.motor": Rule("float", 0.0, 0.99, hint="0.1 = the paper's +-10 % per wheel"),
+    "robot.latency_steps": Rule("int", 0, 100, hint="control periods; 0 = none"),
+    "robot.ir_model": Rule("choice", choices=("measured", "roadnarrows", "ksim")),
+    "robot.ir": Rule("custom", null=True, check=_ir),
+    "selection.method": Rule("choice", choices=("rank", "nerd_poisson")),
     "selection.pressure": Rule("float", 0.0, 1000.0),
     "costs.neuron": Rule("float", 0.0, 1e6),
     "costs.synapse": Rule("float", 0.0, 1e6),
@@ -433,6 +448,10 @@ SCHEMA: dict[str, Rule] = {
 }
 #: Keys a task may leave out (they have a default in the code).
 OPTIONAL = {"ray_address", "out", "terminate_on_collision", "fitness", "schedule",
+            # keys added with issue 11/12: a run saved before them has none (config.py
+            # _robot_keys gives such a run its old world back)
+            "robot.noise.motor", "robot.latency_steps", "robot.ir_model", "robot.ir",
+            "selection.method",
             "arena.wall_height", "arena.wall_thickness", "arena.obstacles", "arena.lamps",
             "arena.lamp_motion", "arena.min_lamp_distance", "arena.size"}
 
