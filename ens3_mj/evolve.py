@@ -26,6 +26,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
+from .algorithms import create_algorithm, restore_algorithm
 from .config import TaskSpec, compose, to_dict
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
@@ -228,15 +229,14 @@ def main(argv: list[str]) -> int:
         ck = None
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
-    algo_cfg = ens3_config(cfg)
     if ck is None:
-        algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
+        algo = create_algorithm(cfg, spec.input_labels, OUTPUTS)  # algorithm: ens3|neat|cmaes
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
         run.create(cfg)
     else:
-        algo = ENS3.from_state_dict(ck["state"])
+        algo = restore_algorithm(cfg, ck["state"])
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
         run.create(cfg)
         print(f"resuming {run.path} at generation {algo.generation}", file=sys.stderr)

@@ -8,6 +8,13 @@ workers: 0              # evaluation processes; 0 = one per core
 evaluator: pool         # pool (local processes) | ray (a Ray cluster, pip install '.[distributed]')
 ray_address: null       # Ray cluster address for evaluator=ray; null starts a local Ray instance
 out: null               # run directory; default runs/<task>-seed<seed>
+algorithm: ens3         # ens3 | neat | cmaes (docs/algorithm.md, "Comparing algorithms"). ENS3's
+                        # settings are population, selection, costs, variation and schedule below;
+                        # neat and cmaes read population (their exact population size), costs,
+                        # variation.weight_bound / bias_bound / evolve_bias and their own section
+episodes_from: null     # neat/cmaes only: a run folder whose history.csv gives each generation's
+                        # episode seed (the same start poses and noise as that run; compare passes
+                        # the ENS3 run of the same seed); null = drawn from seed and generation
 log:
   rrd: true             # write RUN_DIR/recording.rrd (log=none turns logging off)
   spawn: false          # stream to a Rerun viewer started on this machine
@@ -47,3 +54,35 @@ variation:               # ENS3 variation operator V (docs/algorithm.md justifie
   max_hidden: 50
   require_change: true   # redraw a variation pass that left the child unchanged
 schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes
+neat:                    # algorithm=neat: neat-python 2.0.0 (names as in its config file)
+  initial_connection: full_direct  # NEAT's minimal start: every input to every output
+  compatibility_threshold: 3.0
+  compatibility_disjoint_coefficient: 1.0
+  compatibility_weight_coefficient: 0.5
+  conn_add_prob: 0.5
+  conn_delete_prob: 0.2
+  node_add_prob: 0.2
+  node_delete_prob: 0.1
+  single_structural_mutation: false
+  weight_init_stdev: 1.0   # new weights N(0, 1), clipped to +-variation.weight_bound
+  weight_mutate_rate: 0.8
+  weight_mutate_power: 0.5 # = variation.sigma_weight
+  weight_replace_rate: 0.1
+  enabled_mutate_rate: 0.01
+  bias_init_stdev: 1.0     # bias settings apply only with variation.evolve_bias: true
+  bias_mutate_rate: 0.7
+  bias_mutate_power: 0.5
+  bias_replace_rate: 0.1
+  elitism: 2               # per species, carried over unchanged
+  survival_threshold: 0.2
+  min_species_size: 2
+  max_stagnation: 20
+  species_elitism: 2
+  species_fitness_func: max
+  reset_on_extinction: true
+cmaes:                   # algorithm=cmaes: cmaes 0.13.1 over a fixed network
+  hidden: 4                # k hidden neurons; every input and every non-input neuron feeds every
+                           # non-input neuron (outputs and hidden: fully recurrent, self-loops)
+  sigma: 1.0               # initial step size
+  mean: 0.0                # initial mean of every weight (and bias)
+  lr_adapt: false          # cmaes' learning-rate adaptation (Nomura et al. 2023)
