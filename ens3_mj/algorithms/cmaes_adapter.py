@@ -96,6 +96,10 @@ class CMAESAlgorithm:
             self.cma = CMA(mean=np.full(n_syn + n_bias, s["mean"]), sigma=s["sigma"],
                            bounds=self.bounds, seed=self.seed, population_size=pop,
                            lr_adapt=bool(s["lr_adapt"]))
+            # cmaes leaves its stopping-rule history uninitialised (np.empty) until written;
+            # NaN makes the checkpoint a function of the run alone (only should_stop reads it,
+            # after every entry is written)
+            self.cma._funhist_values[:] = np.nan
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], inputs: list[str],
