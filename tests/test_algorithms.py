@@ -314,3 +314,38 @@ def test_compare_end_to_end_and_reuse(tmp_path):
                         text=True, timeout=120)
     assert r3.returncode == 2 and "made with a different steps" in r3.stderr
     assert len(r3.stderr.strip().splitlines()) == 1
+
+
+# -- recording and replay, as for ENS3 ---------------------------------------------------------
+
+@pytest.mark.parametrize("algorithm", ["neat", "cmaes"])
+def test_recording_and_replay(tmp_path, algorithm):
+    import csv
+
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "run"
+    assert main(["task=obstacle", "population=6", "steps=120", "workers=1", "generations=2",
+                 f"algorithm={algorithm}", f"out={out}"]) == 0
+    with (out / "history.csv").open(newline="") as fh:
+        hist = list(csv.DictReader(fh))
+    best = {}
+    for ch in RrdReader(str(out / "recording.rrd")).stream():
+        if ch.entity_path == "/evolution/fitness/best":
+            rb = ch.to_record_batch()
+            if "Scalars:scalars" in rb.schema.names:
+                for g, v in zip(rb.column("generation").to_pylist(),
+                                rb.column("Scalars:scalars").to_pylist(), strict=True):
+                    if v is not None:
+                        best[g] = v[0]
+    assert [best[g] for g in sorted(best)] == [float(r["best_fitness"]) for r in hist]
+    # the best of generation 1, replayed from its file on its episode seed, scores as logged
+    genome = Genome.load(out / "genomes" / "gen_0001.json")
+    replay = Rollout(load_spec("obstacle", ["steps=120"])).run(genome,
+                                                                int(hist[1]["episode_seed"]))
+    assert replay.fitness == float(hist[1]["best_task_fitness"])
+    rrd = tmp_path / "replay.rrd"
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.replay", str(out), "generation=1",
+                        f"out={rrd}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert rrd.stat().st_size > 0
