@@ -2,6 +2,7 @@
 
     python -m ens3_mj.evolve task=obstacle seed=3 generations=100 workers=2 out=runs/obs3
     python -m ens3_mj.evolve resume=runs/obs3            # continue a stopped run
+    python -m ens3_mj.evolve task=obstacle algorithm=neat out=runs/obs-neat   # or cmaes
     python -m ens3_mj.evolve task=light --help           # every key and its default
 
 The run directory holds config.yaml (the resolved config), history.csv (deterministic: the

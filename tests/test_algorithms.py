@@ -64,21 +64,25 @@ def test_ens3_history_unchanged_by_the_registry(tmp_path):
 # -- improvement -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("algorithm", ALGOS)
-def test_each_algorithm_improves(tmp_path, algorithm):
-    out = tmp_path / algorithm
-    assert main(["task=obstacle", "population=12", "generations=10", "steps=200", "workers=1",
-                 "log=none", "seed=1", f"algorithm={algorithm}", f"out={out}"]) == 0
-    # common ground: the bests of generation 0 and of the last three from the same 8 fresh
-    # starts (one generation's best is chosen on one start, so a single one is noisy)
-    rollout = Rollout(load_spec("obstacle", ["steps=200"]))
+def test_each_algorithm_improves(algorithm):
+    """The whole population after 10 generations against the first one, on common ground: the
+    same 4 fresh starts for every genome (a generation's best is chosen on one start, so
+    comparing bests alone would mostly measure luck)."""
+    spec = load_spec("obstacle", ["steps=200"])
+    cfg = _cfg("obstacle", "population=12", "steps=200", "seed=1", f"algorithm={algorithm}")
+    algo, ev = create_algorithm(cfg, spec.input_labels, OUTPUTS), LocalEvaluator(spec)
+    first = algo.ask()[1]
+    for _ in range(10):
+        seed, genomes = algo.ask()
+        algo.tell(ev.evaluate(genomes, seed))
+    last = algo.ask()[1]
+    assert algo.generation == 10
 
-    def score(g: int) -> float:
-        genome = Genome.load(out / "genomes" / f"gen_{g:04d}.json")
-        return float(np.mean([rollout.run(genome, s).fitness for s in range(101, 109)]))
+    def score(population: list[Genome]) -> float:
+        return float(np.mean([ev.evaluate(population, s) for s in (101, 102, 103, 104)]))
 
-    f_first, f_last = score(0), float(np.mean([score(g) for g in (7, 8, 9)]))
+    f_first, f_last = score(first), score(last)
     assert f_last > f_first + 10, (f_first, f_last)
-    assert len((out / "history.csv").read_text().splitlines()) == 11
 
 
 # -- resume ------------------------------------------------------------------------------------
@@ -110,6 +114,7 @@ def test_state_round_trip_in_process_leaves_global_random_alone(algorithm):
     random.seed(123)
     before = random.getstate()
     a = create_algorithm(cfg, inputs, OUTPUTS)
+    assert a.population_size == 9
     seen, state = [], None
     for k in range(6):
         seed, genomes = a.ask()

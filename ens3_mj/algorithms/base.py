@@ -29,6 +29,10 @@ class Algorithm(Protocol):
 
     generation: int
 
+    @property
+    def population_size(self) -> int:
+        """How many genomes the coming ask() hands out."""
+
     def ask(self) -> tuple[int, list[Genome]]:
         """(episode seed, genomes to evaluate); asking twice before tell() gives the same."""
 

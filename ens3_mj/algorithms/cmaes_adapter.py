@@ -109,6 +109,10 @@ class CMAESAlgorithm:
         return cls(cfg, inputs, outputs, seeds)
 
     @property
+    def population_size(self) -> int:
+        return self.popsize
+
+    @property
     def dim(self) -> int:
         return len(self.bounds)
 

@@ -152,9 +152,33 @@ min_species_size = {s['min_species_size']}
 """
 
 
+def _check_values(s: dict[str, Any]) -> None:
+    """What neat-python would accept silently or reject with a traceback mid-run."""
+    from neat.genome import DefaultGenomeConfig
+    from neat.math_util import stat_functions
+
+    for key, v in s.items():
+        if key.endswith(("_prob", "_rate")) or key == "survival_threshold":
+            if not 0 <= v <= 1:
+                raise UserError(f"neat.{key}={v} must be a probability in [0, 1]")
+        elif isinstance(v, int | float) and not isinstance(v, bool) and v < 0:
+            raise UserError(f"neat.{key}={v} must be >= 0")
+    if s["compatibility_threshold"] <= 0:
+        raise UserError("neat.compatibility_threshold must be > 0 (e.g. 3.0)")
+    kind = s["initial_connection"].split()[0] if s["initial_connection"].split() else ""
+    if kind not in DefaultGenomeConfig.allowed_connectivity:
+        raise UserError(f"neat.initial_connection={s['initial_connection']!r} unknown; use one "
+                        f"of {', '.join(DefaultGenomeConfig.allowed_connectivity)} (partial "
+                        "ones with a fraction: 'partial_direct 0.5')")
+    if s["species_fitness_func"] not in stat_functions:
+        raise UserError(f"neat.species_fitness_func={s['species_fitness_func']!r} unknown; use "
+                        f"one of {', '.join(stat_functions)}")
+
+
 def neat_config(cfg: Mapping[str, Any], n_in: int, n_out: int) -> neat.Config:
     """The neat-python Config built from our `neat:` section and the shared keys."""
     s = check_section(cfg.get("neat"), DEFAULTS, "neat")
+    _check_values(s)
     var = cfg.get("variation") or {}
     pop = cfg["population"]
     if isinstance(pop, bool) or not isinstance(pop, int) or pop < 2:
@@ -287,6 +311,10 @@ class NEATAlgorithm:
             return self.episode_seeds[generation]
         return own_episode_seed(self.seed, generation)
 
+    @property
+    def population_size(self) -> int:
+        return len(self.pop.population)
+
     def ask(self) -> tuple[int, list[Genome]]:
         genomes = [to_genome(g, self.inputs, self.outputs) for g in self.pop.population.values()]
         return self.episode_seed(self.generation), genomes
@@ -298,8 +326,13 @@ class NEATAlgorithm:
         for g, f in zip(pop.population.values(), result.fitness, strict=True):
             g.fitness = float(f)
         with self._library_random():  # the rest of Population.run's generation body
-            pop.population = pop.reproduction.reproduce(config, pop.species, config.pop_size,
-                                                        pop.generation)
+            try:
+                pop.population = pop.reproduction.reproduce(config, pop.species,
+                                                            config.pop_size, pop.generation)
+            except RuntimeError as exc:  # e.g. more species x min_species_size than population
+                raise UserError(f"neat: {' '.join(str(exc).split())}; raise population, lower "
+                                "neat.min_species_size or raise neat.compatibility_threshold"
+                                ) from None
             if not pop.species.species:
                 if not config.reset_on_extinction:
                     raise UserError("neat: every species went extinct; set "
