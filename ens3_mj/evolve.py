@@ -27,7 +27,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from .algorithms import create_algorithm, restore_algorithm
+from .algorithms import check_algorithm, create_algorithm, restore_algorithm
 from .config import TaskSpec, compose, to_dict
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
 from .ens3.genome import Genome, atomic_write_text
@@ -88,6 +88,7 @@ def check_config(cfg: dict[str, Any]) -> None:
         raise UserError("generations must be at least 1")
     if cfg["evaluator"] not in ("pool", "ray"):
         raise UserError(f"evaluator={cfg['evaluator']!r} unknown; use pool or ray")
+    check_algorithm(cfg)  # algorithm: ens3 | neat | cmaes and its section
 
 
 def print_help(task: str) -> None:

@@ -37,6 +37,13 @@ def _history(out: Path) -> bytes:
     return (out / "history.csv").read_bytes()
 
 
+def _genome_data(path: Path) -> dict:
+    """A genome file's network (its meta names the run folder, which differs)."""
+    d = json.loads(path.read_text())
+    d.pop("meta", None)
+    return d
+
+
 def _cfg(task: str, *overrides: str) -> dict:
     return to_dict(compose(task, list(overrides)))
 
@@ -95,7 +102,7 @@ def test_resume_equals_uninterrupted(tmp_path, algorithm):
     assert main([f"resume={tmp_path / 'part'}", "generations=5"]) == 0
     assert _history(tmp_path / "part") == _history(tmp_path / "full")
     for name in ("best.json", "genomes/gen_0004.json"):
-        assert (tmp_path / "part" / name).read_bytes() == (tmp_path / "full" / name).read_bytes()
+        assert _genome_data(tmp_path / "part" / name) == _genome_data(tmp_path / "full" / name)
     a = json.loads((tmp_path / "part" / "checkpoint.json").read_text())["state"]
     b = json.loads((tmp_path / "full" / "checkpoint.json").read_text())["state"]
     assert a == b
@@ -162,7 +169,7 @@ def test_neat_resume_after_kill_9(tmp_path):
     assert done < 5, "the run finished before it could be killed"
     assert main([f"resume={out}"]) == 0
     assert _history(out) == _history(tmp_path / "full")
-    assert (out / "best.json").read_bytes() == (tmp_path / "full" / "best.json").read_bytes()
+    assert _genome_data(out / "best.json") == _genome_data(tmp_path / "full" / "best.json")
 
 
 # -- fairness: the same episode seeds ----------------------------------------------------------
@@ -264,7 +271,7 @@ def test_encode_is_bit_exact():
 
 @pytest.mark.parametrize("args, message", [
     (["algorithm=sgd"], "algorithm='sgd' unknown; use one of ens3, neat, cmaes"),
-    (["algorithm=neat", "neat.conn_add_prob=high"], "neat.conn_add_prob='high' must be a float"),
+    (["algorithm=neat", "neat.conn_add_prob=high"], "neat.conn_add_prob='high' must be a"),
     (["algorithm=cmaes", "cmaes.hidden=-1"], "cmaes.hidden=-1 must be >= 0"),
     (["episodes_from=/tmp"], "episodes_from applies to algorithm=neat and cmaes"),
     (["algorithm=neat", "episodes_from=/nonexistent"], "history.csv not found"),

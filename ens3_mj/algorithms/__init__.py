@@ -18,8 +18,8 @@ from typing import Any
 from ..errors import UserError
 from .base import Algorithm, AlgorithmEntry
 
-__all__ = ["ALGORITHMS", "Algorithm", "AlgorithmEntry", "algorithm_name", "create_algorithm",
-           "restore_algorithm"]
+__all__ = ["ALGORITHMS", "Algorithm", "AlgorithmEntry", "algorithm_name", "check_algorithm",
+           "create_algorithm", "restore_algorithm"]
 
 
 def _ens3_from_config(cfg: dict[str, Any], inputs: list[str], outputs: list[str]) -> Algorithm:
@@ -81,6 +81,24 @@ def algorithm_name(cfg: Mapping[str, Any]) -> str:
         raise UserError("episodes_from applies to algorithm=neat and cmaes (ENS3 draws its own "
                         "episode seeds); drop episodes_from= or choose another algorithm")
     return name
+
+
+def check_algorithm(cfg: Mapping[str, Any]) -> None:
+    """Every check of the algorithm's settings, without starting a run (evolve's check_config
+    calls it before any folder is made)."""
+    name = algorithm_name(cfg)
+    if name == "neat":
+        from .neat_adapter import neat_config
+
+        neat_config(cfg, 1, 2)
+    elif name == "cmaes":
+        from .cmaes_adapter import CMAESAlgorithm
+
+        CMAESAlgorithm(cfg, ["x"], ["l", "r"], None, build=False)
+    if name != "ens3" and cfg.get("episodes_from"):
+        from .base import episode_seeds_from
+
+        episode_seeds_from(cfg["episodes_from"], int(cfg["generations"]))
 
 
 def create_algorithm(cfg: dict[str, Any], inputs: list[str], outputs: list[str]) -> Algorithm:
