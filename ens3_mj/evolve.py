@@ -2,6 +2,7 @@
 
     python -m ens3_mj.evolve task=obstacle seed=3 generations=100 workers=2 out=runs/obs3
     python -m ens3_mj.evolve resume=runs/obs3            # continue a stopped run
+    python -m ens3_mj.evolve task=obstacle algorithm=neat out=runs/obs-neat   # or cmaes
     python -m ens3_mj.evolve task=light --help           # every key, its default, its comment
 
 The run directory holds config.yaml (the resolved config), history.csv (deterministic: the
@@ -33,6 +34,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from . import runinfo
+from .algorithms import check_algorithm, create_algorithm, restore_algorithm
 from .cli import emit
 from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict, validate_config
@@ -88,6 +90,7 @@ def check_config(cfg: dict[str, Any]) -> None:
     validate_config(cfg, "config")
     TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
     ens3_config(cfg)
+    check_algorithm(cfg)  # algorithm: ens3 | neat | cmaes and its section
 
 
 def print_help(task: str) -> int:
@@ -256,17 +259,16 @@ def _main(argv: list[str], lock: RunLock) -> int:
         ck = None
     check_config(cfg)
     spec = TaskSpec.from_config(cfg)
-    algo_cfg = ens3_config(cfg)
     run.fingerprint = fingerprint
     if ck is None:
-        algo = ENS3(algo_cfg, spec.input_labels, OUTPUTS, seed=cfg["seed"])
+        algo = create_algorithm(cfg, spec.input_labels, OUTPUTS)  # algorithm: ens3|neat|cmaes
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
     else:
         validate_checkpoint(ck, cfg, spec.input_labels, OUTPUTS, HISTORY_COLUMNS)
         try:
-            algo = ENS3.from_state_dict(ck["state"])
+            algo = restore_algorithm(cfg, ck["state"])
         except (ValueError, OverflowError) as exc:
             raise UserError(f"checkpoint {run.checkpoint} holds a bad state ({exc}); the "
                             "checkpoint is corrupt: restore it or start a new run") from None

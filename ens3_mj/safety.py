@@ -184,6 +184,8 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
     _int(best["generation"], "best.generation", 0, gen - 1)
     _finite(best["fitness"], "best.fitness")
     _genome(best["genome"], "best.genome", inputs, outputs, max_hidden)
+    if (cfg.get("algorithm") or "ens3") != "ens3":
+        return  # NEAT / CMA-ES states: their from_state_dict checks format, version and fields
     state = _dict(ck.get("state"), "state", ("generation", "seed", "inputs", "outputs", "config",
                                               "rng", "population", "pending"))
     if _int(state["generation"], "state.generation", 1, MAX_GENERATIONS) != gen:
