@@ -245,14 +245,15 @@ def main(argv: list[str]) -> int:
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history: list[dict],
            timing: list[dict], best: dict) -> int:
-    from .evaluator import Rollout, make_evaluator
+    from .evaluator import make_evaluator
     from .recording import make_recorder
+    from .replays import BackgroundReplays
 
     generations = int(cfg["generations"])
     # the recorder first: a viewer that cannot be reached must fail before workers start
     recorder = make_recorder(cfg, spec, run.path, resumed=bool(history))
     evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
-    replayer = Rollout(spec) if recorder.wants_replays else None
+    replays = BackgroundReplays(spec, recorder.log_replay) if recorder.replay_every else None
     t_start = time.perf_counter()
     done_here = 0
     try:
@@ -270,10 +271,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                 best = {"generation": result.generation, "fitness": result.best_fitness,
                         "genome": result.best_genome.to_dict()}
             run.write_generation(history, timing, result, best, algo.state_dict())
-            replay = None
-            if replayer is not None and recorder.replay_due(result.generation):
-                replay = replayer.run(result.best_genome, seed, trace=True)
-            recorder.log_generation(result, row, wall, replay)
+            recorder.log_generation(result, wall)
+            if replays is not None and recorder.replay_due(result.generation):
+                replays.submit(result.generation, result.best_genome, seed)
             done_here += 1
             per_gen = (time.perf_counter() - t_start) / done_here
             print(f"gen {result.generation:4d}  best {result.best_fitness:9.1f}  "
@@ -286,6 +286,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
               f"python -m ens3_mj.evolve resume={run.path}", file=sys.stderr)
         return 130
     finally:
+        if replays is not None:
+            replays.close()
         evaluator.close()
         recorder.close()
     print(f"done: best fitness {best['fitness']:.1f} (generation {best['generation']}); "

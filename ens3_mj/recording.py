@@ -1,23 +1,24 @@
 """Recording evolution to Rerun (RUN_DIR/recording.rrd, a spawned viewer, or a running one).
 
-`make_recorder(cfg, spec, run_dir, resumed)` returns an object with:
-  wants_replays: bool             -- whether evolve should replay the best of a generation
-  replay_due(generation) -> bool  -- replay this generation's best (log.replay_every)
-  log_generation(result, row, wall_s, replay) -- one finished generation; `replay` is a
-                                     RolloutResult with trace, or None
-  close()
+The recorder only records: evolve hands it each finished generation (`log_generation`) and,
+for the generations `replay_due` names, the traced replay of that generation's best
+(`log_replay`), which evolve runs itself beside the next generation (ens3_mj/replays.py).
 
-RerunRecorder answers wants_replays=False: it replays the best of each due generation itself,
-on a background thread, so the replay overlaps the next generation's evaluation instead of
-pausing evolution (see the class). A replay that evolve passes anyway is logged as well.
+`make_recorder(cfg, spec, run_dir, resumed)` returns an object with:
+  replay_every: int                        -- log.replay_every (0: no replays)
+  replay_due(generation) -> bool           -- replay this generation's best
+  log_generation(result, wall_s)           -- one finished generation (a GenerationResult)
+  log_replay(generation, replay)           -- its replay (a traced RolloutResult), any thread
+  close()
 
 What is recorded, the entity paths and the timelines are described in docs/rerun.md. In short:
 timeline `generation` carries the evolution statistics, the best network and the replayed path
-of each generation; timelines `step` and `sim_time` carry the replays step by step, laid end to
-end: the replay of generation g occupies steps g * (steps + 1) ... g * (steps + 1) + its length,
-so one timeline holds every replay without two of them sharing a time, and a step value tells
-its generation. The functions below the recorder (scene, network, episode, blueprint) are shared
-with `python -m ens3_mj.replay`.
+of each generation; timeline `step` carries the replays step by step (every
+`log.replay_stride`-th control step; played at 25 steps/s a replay runs at the robot's speed),
+laid end to end: the replay of generation g occupies steps g * (steps + 1) ... g * (steps + 1)
++ its length, so one timeline holds every replay without two of them sharing a time, and a
+step value tells its generation. The functions below the recorder (scene, network, episode,
+blueprint) are shared with `python -m ens3_mj.replay`.
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ import hashlib
 import json
 import logging
 import math
-import queue
+import os
 import socket
+import statistics
+import subprocess
 import sys
-import threading
+import time
 import urllib.parse
 import uuid
 from pathlib import Path
@@ -42,7 +45,7 @@ from .arenas import ROBOT_RADIUS, clearance_many, lamp_position
 from .config import TaskSpec
 from .errors import UserError
 
-if TYPE_CHECKING:  # rerun takes a second to import; log=none never pays for it
+if TYPE_CHECKING:  # rerun takes half a second to import; log=none never pays for it
     import rerun as rr
 
     from .ens3.algorithm import GenerationResult
@@ -56,6 +59,8 @@ REPLAY_APP_ID = "ens3-mj-replay"
 DEFAULT_PORT = 9876
 COLLISION_TOLERANCE = 0.0015  # m: centre closer than radius + this to a surface = contact
 GRAPH_SCALE = 200.0  # netdraw units -> graph view units
+MAX_WEIGHT_LABELS = 16  # more synapses than this: weights on hover only, the labels would pile up
+FOOTER_MAGIC = b"RRF2FOOT"  # an .rrd file ends with its footer: magic + 4-byte version
 
 # colours (RGB)
 WALL = (150, 150, 150)
@@ -75,39 +80,50 @@ MOTOR_COLORS = [(30, 150, 70), (200, 60, 160)]
 class NullRecorder:
     """log=none: record nothing."""
 
-    wants_replays = False
+    replay_every = 0
 
     def replay_due(self, generation: int) -> bool:
         return False
 
-    def log_generation(self, result, row, wall_s, replay) -> None:
+    def log_generation(self, result: GenerationResult, wall_s: float) -> None:
+        pass
+
+    def log_replay(self, generation: int, replay: RolloutResult) -> None:
         pass
 
     def close(self) -> None:
         pass
 
 
+def _log_int(log_cfg: dict[str, Any], key: str, default: int, minimum: int) -> int:
+    v = log_cfg.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise UserError(f"log.{key}={v!r} must be a whole number >= {minimum}")
+    return v
+
+
 class RerunRecorder:
-    """Streams one run's evolution (and the replays of its best individuals) to Rerun.
+    """Streams one run's evolution, and the replays evolve hands it, to Rerun.
 
-    The replays run here, on a background thread with its own Rollout, rather than in evolve's
-    loop (so `wants_replays` is False and evolve passes replay=None): a replay of the best is
-    one more full-length episode, and run in line it would keep every evaluation worker idle
-    while it lasts. On the thread it overlaps the next generation's evaluation, during which
-    evolve's main thread only waits. At most two replays are outstanding; close() waits for
-    them, so the file is complete when evolve returns. A replay evolve does pass is logged too.
-    """
-
-    wants_replays = False  # see above: the recorder replays on its own thread
+    The file is flushed after every generation and every replay, so a run killed at any point
+    leaves a recording that holds everything up to its last generation; it only lacks the
+    footer, which the resume adds back (`repair_recording`) before it writes the next part."""
 
     def __init__(self, cfg: dict[str, Any], spec: TaskSpec, run_dir: Path,
                  resumed: bool = False) -> None:
         log_cfg = cfg.get("log") or {}
         self.spec = spec
         self.stride = spec.steps + 1
-        self.dt = spec.robot.control_period
-        self.replay_every = int(log_cfg.get("replay_every", 1) or 0)
-        self.path = recording_path(run_dir, resumed) if log_cfg.get("rrd") else None
+        self.replay_every = _log_int(log_cfg, "replay_every", 5, 0)
+        self.sample_every = _log_int(log_cfg, "replay_stride", 5, 1)
+        self.last_generation = int(cfg["generations"]) - 1
+        self.path = None
+        if log_cfg.get("rrd"):
+            if resumed:
+                for part in recording_parts(run_dir):
+                    repair_recording(part)
+            self.path = recording_path(run_dir, resumed)
+        self._summaries: dict[int, list[str]] = {}
         blueprint = default_blueprint(spec, "generation")
         self.rec = open_stream(APP_ID, run_recording_id(cfg, run_dir), self.path,
                                spawn=bool(log_cfg.get("spawn")), connect=log_cfg.get("connect"),
@@ -115,101 +131,100 @@ class RerunRecorder:
         self.rec.send_recording_name(f"{spec.name} {Path(run_dir).name}")
         log_scene(self.rec, spec)
         log_evolution_styles(self.rec)
-        self._jobs: queue.Queue = queue.Queue(maxsize=1)
-        self._thread: threading.Thread | None = None
-        if self.replay_every > 0:
-            self._thread = threading.Thread(target=self._replay_loop, name="ens3-mj-replays",
-                                            daemon=True)
-            self._thread.start()
+        self.rec.flush()
 
     def replay_due(self, generation: int) -> bool:
-        """Whether generation's best is replayed into the recording (log.replay_every)."""
-        return self.replay_every > 0 and generation % self.replay_every == 0
+        """Whether generation's best is replayed into the recording: every log.replay_every-th
+        generation and the last one."""
+        return self.replay_every > 0 and (generation % self.replay_every == 0
+                                          or generation == self.last_generation)
 
-    def log_generation(self, result: GenerationResult, row: dict[str, Any], wall_s: float,
-                       replay: RolloutResult | None) -> None:
-        """Statistics and best network of one generation now; its replay now when given,
-        else on the replay thread when due."""
+    def log_generation(self, result: GenerationResult, wall_s: float) -> None:
+        """Statistics, best network and summary of one generation, on the generation timeline
+        (the network and summary also at the first step of its replay)."""
         import rerun as rr
 
         rec, g = self.rec, result.generation
-        _set_index(rec, "generation", g, g * self.stride, self.dt)
-        evals = float(row["evaluations"]) / wall_s if wall_s > 0 else float("nan")
+        median = float(statistics.median(result.fitness))
+        mean_hidden = float(statistics.fmean(result.n_hidden))
+        mean_synapses = float(statistics.fmean(result.n_synapses))
+        best_hidden = int(result.n_hidden[result.best_index])
+        best_synapses = int(result.n_synapses[result.best_index])
+        evals = result.population_size / wall_s if wall_s > 0 else float("nan")
         scalars = {
-            "fitness/best": float(row["best_fitness"]),
-            "fitness/mean": float(row["mean_fitness"]),
-            "fitness/median": float(row["median_fitness"]),
-            "size/best_hidden": float(row["best_hidden"]),
-            "size/mean_hidden": float(row["mean_hidden"]),
-            "size/best_synapses": float(row["best_synapses"]),
-            "size/mean_synapses": float(row["mean_synapses"]),
-            "population": float(row["population"]),
+            "fitness/best": float(result.best_fitness),
+            "fitness/mean": float(result.mean_fitness),
+            "fitness/median": median,
+            "size/best_hidden": float(best_hidden),
+            "size/mean_hidden": mean_hidden,
+            "size/best_synapses": float(best_synapses),
+            "size/mean_synapses": mean_synapses,
+            "population": float(result.population_size),
             "evals_per_s": evals,
         }
+        rec.reset_time()
+        rec.set_time("generation", sequence=g)  # the statistics: generation axis only
         for name, value in scalars.items():
             rec.log(f"/evolution/{name}", rr.Scalars(value))
+        _set_index(rec, "generation", g, g * self.stride)
         log_network(rec, result.best_genome)
         lines = [f"### generation {g}",
                  f"**best** {result.best_fitness:.1f} (task {result.best_task_fitness:.1f}) · "
-                 f"mean {result.mean_fitness:.1f} · median {float(row['median_fitness']):.1f}",
+                 f"mean {result.mean_fitness:.1f} · median {median:.1f}",
                  "",
-                 f"**population** {result.population_size} · **best net** {row['best_hidden']} "
-                 f"hidden / {row['best_synapses']} synapses · mean "
-                 f"{float(row['mean_hidden']):.1f} / {float(row['mean_synapses']):.1f}",
+                 f"**population** {result.population_size} · **best net** {best_hidden} "
+                 f"hidden / {best_synapses} synapses · mean {mean_hidden:.1f} / "
+                 f"{mean_synapses:.1f}",
                  "",
                  f"{evals:.1f} evaluations/s ({wall_s:.2f} s) · episode seed {result.episode_seed}"]
-        if replay is not None:
-            self._log_replay(g, lines, replay)
-        else:
-            rec.log("/summary", rr.TextDocument("\n".join(lines),
-                                                media_type=rr.MediaType.MARKDOWN))
-            if self._thread is not None and self._thread.is_alive() and self.replay_due(g):
-                self._jobs.put((g, result.best_genome.copy(), result.episode_seed, lines))
+        if self.replay_due(g):
+            self._summaries[g] = lines
+            lines = [*lines, "", "**replay**: running"]
+        rec.log("/summary", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
         rec.reset_time()
+        rec.flush()
 
-    def _log_replay(self, g: int, lines: list[str], replay: RolloutResult) -> None:
-        """The summary with the replay's outcome, then the replay itself (from any thread:
+    def log_replay(self, generation: int, replay: RolloutResult) -> None:
+        """The replay of generation's best and the summary with its outcome (from any thread:
         Rerun's time context is per thread)."""
         import rerun as rr
 
-        _set_index(self.rec, "generation", g, g * self.stride, self.dt)
+        g = generation
+        lines = self._summaries.pop(g, [f"### generation {g}"])
+        _set_index(self.rec, "generation", g, g * self.stride)
         text = "\n".join([*lines, "", replay_line(replay, self.spec)])
         self.rec.log("/summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
-        log_episode(self.rec, self.spec, replay, "generation", g, g * self.stride)
+        log_episode(self.rec, self.spec, replay, "generation", g, g * self.stride,
+                    every=self.sample_every)
         self.rec.reset_time()
-
-    def _replay_loop(self) -> None:
-        from .evaluator import Rollout
-
-        rollout = None
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            g, genome, seed, lines = job
-            try:
-                if rollout is None:
-                    rollout = Rollout(self.spec)
-                self._log_replay(g, lines, rollout.run(genome, seed, trace=True))
-            except Exception:  # noqa: BLE001 - a failed replay must not end the run
-                log.exception("replay of generation %d failed; the recording lacks it", g)
+        self.rec.flush()
 
     def close(self) -> None:
-        """Finish the outstanding replays, then flush and close the recording."""
-        if self._thread is not None and self._thread.is_alive():
-            self._jobs.put(None)
-            self._thread.join()
+        """Flush and close the recording (the file gets its footer)."""
         close_stream(self.rec)
 
 
-def make_recorder(cfg: dict[str, Any], spec: TaskSpec, run_dir: Path, resumed: bool = False):
+def make_recorder(cfg: dict[str, Any], spec: TaskSpec, run_dir: Path,
+                  resumed: bool = False) -> NullRecorder | RerunRecorder:
+    """The recorder log.* asks for (NullRecorder when nothing is to be recorded)."""
     log_cfg = cfg.get("log") or {}
     if not (log_cfg.get("rrd") or log_cfg.get("spawn") or log_cfg.get("connect")):
         return NullRecorder()
     return RerunRecorder(cfg, spec, Path(run_dir), resumed)
 
 
-# -- streams ---------------------------------------------------------------------------------
+# -- files -----------------------------------------------------------------------------------
+
+def recording_parts(run_dir: Path) -> list[Path]:
+    """recording.rrd and recording_part2.rrd, _part3, ... of a run, in the order written."""
+    run_dir = Path(run_dir)
+    parts = [run_dir / "recording.rrd"] if (run_dir / "recording.rrd").is_file() else []
+    n = 2
+    while (run_dir / f"recording_part{n}.rrd").is_file():
+        parts.append(run_dir / f"recording_part{n}.rrd")
+        n += 1
+    return parts
+
 
 def recording_path(run_dir: Path, resumed: bool) -> Path:
     """recording.rrd, or on resume the first free recording_partN.rrd (N >= 2), so the file of
@@ -217,11 +232,58 @@ def recording_path(run_dir: Path, resumed: bool) -> Path:
     first = Path(run_dir) / "recording.rrd"
     if not resumed or not first.exists():
         return first
-    n = 2
-    while (Path(run_dir) / f"recording_part{n}.rrd").exists():
-        n += 1
-    return Path(run_dir) / f"recording_part{n}.rrd"
+    return Path(run_dir) / f"recording_part{len(recording_parts(run_dir)) + 1}.rrd"
 
+
+def rerun_binary() -> str:
+    """The `rerun` executable of the installed rerun-sdk (its wheel bundles it)."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).parent / "rerun"
+        if exe.is_file():
+            return str(exe)
+    except ImportError:
+        pass
+    here = Path(sys.executable).parent / "rerun"
+    return str(here) if here.exists() else "rerun"
+
+
+def has_footer(path: Path) -> bool:
+    """Whether the .rrd file ends with its footer (a file whose writer was killed does not)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < len(FOOTER_MAGIC) + 4:
+                return False
+            fh.seek(-(len(FOOTER_MAGIC) + 4), os.SEEK_END)
+            return fh.read(len(FOOTER_MAGIC)) == FOOTER_MAGIC
+    except OSError:
+        return False
+
+
+def repair_recording(path: Path) -> bool:
+    """Give a recording whose writer was killed (no footer, perhaps a torn last message) its
+    footer back, keeping every complete message: `rerun rrd merge --continue-on-error` into a
+    temporary file, which then replaces it. True if it was repaired."""
+    path = Path(path)
+    if has_footer(path):
+        return False
+    tmp = path.with_name(path.name + ".repair")
+    r = subprocess.run([rerun_binary(), "rrd", "merge", "--continue-on-error", str(path),
+                        "-o", str(tmp)], capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "RERUN_APP_ONLY": "true"})
+    if r.returncode != 0 or not has_footer(tmp):
+        tmp.unlink(missing_ok=True)
+        log.warning("rerun: could not repair %s (%s); it opens with `rerun %s` but fails "
+                    "`rerun rrd verify`", path, r.stderr.strip()[-200:], path)
+        return False
+    os.replace(tmp, path)
+    log.info("rerun: %s was cut off (killed run); added its footer", path)
+    return True
+
+
+# -- streams ---------------------------------------------------------------------------------
 
 def run_recording_id(cfg: dict[str, Any], run_dir: Path) -> str:
     """The same id for every session of one run (so the viewer merges recording_part*.rrd):
@@ -233,11 +295,6 @@ def run_recording_id(cfg: dict[str, Any], run_dir: Path) -> str:
         text.encode()).hexdigest()))
 
 
-def _viewer_executable() -> str:
-    here = Path(sys.executable).parent / "rerun"
-    return str(here) if here.exists() else "rerun"
-
-
 def _reachable(url: str, timeout: float = 1.0) -> bool:
     u = urllib.parse.urlparse(url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
     host = u.hostname or "127.0.0.1"
@@ -247,6 +304,29 @@ def _reachable(url: str, timeout: float = 1.0) -> bool:
             return True
     except OSError:
         return False
+
+
+def viewer_command(port: int = DEFAULT_PORT) -> list[str]:
+    """The viewer log.spawn starts: listening on 127.0.0.1 only (rerun's default is 0.0.0.0,
+    which would offer the run to the whole network)."""
+    return [rerun_binary(), "--port", str(port), "--bind", "127.0.0.1", "--memory-limit", "75%",
+            "--hide-welcome-screen", "--expect-data-soon"]
+
+
+def spawn_viewer(port: int = DEFAULT_PORT, wait_s: float = 10.0) -> bool:
+    """Start `viewer_command(port)` detached and wait until it accepts connections."""
+    proc = subprocess.Popen(viewer_command(port), stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True, env={**os.environ, "RERUN_APP_ONLY": "true"})
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if _reachable(url, 0.3):
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.1)
+    return False
 
 
 def open_stream(app_id: str, recording_id: str | None, path: Path | None, spawn: bool = False,
@@ -265,10 +345,7 @@ def open_stream(app_id: str, recording_id: str | None, path: Path | None, spawn:
     rec.set_log_tick_enabled(False)
     if spawn:
         url = f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
-        if not _reachable(url, 0.3):
-            rr.spawn(port=DEFAULT_PORT, connect=False, hide_welcome_screen=True, recording=rec,
-                     executable_path=_viewer_executable())
-        if not _reachable(url):
+        if not _reachable(url, 0.3) and not spawn_viewer(DEFAULT_PORT):
             raise UserError("log.spawn: the Rerun viewer did not start (no display on this "
                             "machine?); drop spawn=true and open the .rrd file with `rerun FILE`")
         sinks.append(rr.GrpcSink(url))
@@ -293,13 +370,12 @@ def close_stream(rec: rr.RecordingStream) -> None:
     rec.disconnect()
 
 
-def _set_index(rec: rr.RecordingStream, index: str, value: int, step: int, dt: float) -> None:
+def _set_index(rec: rr.RecordingStream, index: str, value: int, step: int) -> None:
     """Per-episode data sits at its index value and at the first step of its replay, so it
-    shows on the `generation` (or `start`) timeline and on the step timelines alike."""
+    shows on the `generation` (or `start`) timeline and on the step timeline alike."""
     rec.reset_time()
     rec.set_time(index, sequence=int(value))
     rec.set_time("step", sequence=int(step))
-    rec.set_time("sim_time", duration=step * dt)
 
 
 # -- static scene ----------------------------------------------------------------------------
@@ -421,36 +497,28 @@ def _flip(xy: Any) -> np.ndarray:
     return a
 
 
-def _node_label(n: netdraw.NodeDraw) -> str:
-    return n.label if not n.bias else f"{n.label} b={n.bias:+.2f}"  # no bias, or zero
+def _bias_label(n: netdraw.NodeDraw) -> str:
+    """'motor_left b=-0.16' (ASCII sign, two decimals); the name alone when there is no bias."""
+    return n.label if not n.bias else f"{n.label} b={n.bias:+.2f}"
 
 
 def log_network(rec: rr.RecordingStream, genome: Genome, static: bool = False) -> None:
-    """The genome as a graph (/network/graph: one node per neuron, one edge per synapse), the
-    weights as beads on the edges (/network/weights: colour = sign, size = |weight|, label =
-    weight; Rerun's graph edges cannot be styled), and as a drawing with coloured arrows of
-    weight-dependent width (/network_drawing)."""
+    """The genome as a graph (/network/graph: one node per neuron, labelled with its name, one
+    edge per synapse; Rerun's graph edges carry no label or style, so the numbers are not put
+    there) and as a drawing (/network_drawing): arrows coloured by sign and as wide as |weight|,
+    one weight label per synapse (shown when there are at most MAX_WEIGHT_LABELS, else on
+    hover) and the neurons with their biases."""
     import rerun as rr
 
     d = netdraw.draw(genome)
     nodes, edges = d.nodes, d.edges
     pos = _flip([(n.x, n.y) for n in nodes]) * GRAPH_SCALE
-    scale = max((abs(e.weight) for e in edges), default=1.0) or 1.0
     rec.log("/network/graph",
             rr.GraphNodes([str(n.id) for n in nodes], positions=pos,
-                          colors=[n.color for n in nodes], labels=[_node_label(n) for n in nodes],
+                          colors=[n.color for n in nodes], labels=[n.label for n in nodes],
                           radii=[netdraw.NODE_RADIUS * GRAPH_SCALE] * len(nodes),
                           show_labels=True),
             rr.GraphEdges([(str(e.source), str(e.target)) for e in edges], graph_type="directed"),
-            static=static)
-    beads = _flip([e.label_pos for e in edges]) * GRAPH_SCALE
-    rec.log("/network/weights",
-            rr.GraphNodes([f"w{e.source}>{e.target}" for e in edges], positions=beads,
-                          colors=[e.color for e in edges],
-                          labels=[f"{e.weight:+.2f}" for e in edges],
-                          radii=[(0.012 + 0.03 * min(abs(e.weight) / scale, 1.0)) * GRAPH_SCALE
-                                 for e in edges],
-                          show_labels=True),
             static=static)
     # the drawing (Spatial2D): arrows for synapses, loops for self-connections
     straight = [e for e in edges if not e.is_self_loop]
@@ -466,11 +534,11 @@ def log_network(rec: rr.RecordingStream, genome: Genome, static: bool = False) -
     rec.log("/network_drawing/weights",
             rr.Points2D(_flip([e.label_pos for e in edges]), radii=[0.004],
                         colors=[e.color for e in edges],
-                        labels=[f"{e.weight:+.2f}" for e in edges], show_labels=True),
-            static=static)
+                        labels=[f"{e.weight:+.2f}" for e in edges],
+                        show_labels=len(edges) <= MAX_WEIGHT_LABELS), static=static)
     rec.log("/network_drawing/neurons",
             rr.Points2D(_flip([(n.x, n.y) for n in nodes]), radii=[netdraw.NODE_RADIUS],
-                        colors=[n.color for n in nodes], labels=[_node_label(n) for n in nodes],
+                        colors=[n.color for n in nodes], labels=[_bias_label(n) for n in nodes],
                         show_labels=True), static=static)
 
 
@@ -508,20 +576,25 @@ def replay_line(replay: RolloutResult, spec: TaskSpec) -> str:
             f"{end}; start ({x:+.3f}, {y:+.3f}) m, {math.degrees(yaw):+.0f} deg")
 
 
+def sampled_steps(n: int, every: int) -> np.ndarray:
+    """Steps 0, every, 2 * every, ... of an n-point trace, and its last step."""
+    steps = np.arange(0, n, max(1, int(every)))
+    return steps if not n or steps[-1] == n - 1 else np.append(steps, n - 1)
+
+
 def log_episode(rec: rr.RecordingStream, spec: TaskSpec, replay: RolloutResult, index: str,
-                value: int, offset: int) -> None:
-    """One traced episode: its path, start and collisions at (`index`=value, step=offset) and
-    its poses, readings, motor signals and rewards step by step from step `offset` on
-    (columnar: a handful of send_columns calls, whatever the episode length)."""
+                value: int, offset: int, every: int = 1) -> None:
+    """One traced episode: its path (every step), start and collisions at (`index`=value,
+    step=offset), and its poses, readings, motor signals and rewards at every `every`-th step
+    from step `offset` on (columnar: a handful of send_columns calls, whatever the length)."""
     import rerun as rr
 
     tr = replay.trace
     if not tr or "pose" not in tr:  # a failed rollout carries no trace
         return
-    dt = spec.robot.control_period
     pose = tr["pose"]
     n = len(pose)
-    _set_index(rec, index, value, offset, dt)
+    _set_index(rec, index, value, offset)
     rec.log("/arena/path", rr.LineStrips2D([pose[:, :2]], colors=[PATH], radii=[0.0025]))
     rec.log("/arena/start", rr.Points2D([pose[0, :2]], colors=[START], radii=[0.008],
                                         labels=["start"]))
@@ -538,35 +611,38 @@ def log_episode(rec: rr.RecordingStream, spec: TaskSpec, replay: RolloutResult, 
     if moving:
         rec.log("/arena/lamps", rr.Points2D(lamps[-1, :, :2], colors=[LAMP], radii=[0.015]))
     rec.reset_time()
-    steps = offset + np.arange(n)
-    idx = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=steps * dt)]
+    k = sampled_steps(n, every)  # trace rows kept
+    steps = offset + k
+    idx = [rr.TimeColumn("step", sequence=steps)]
+    m = len(k)
     rec.send_columns("/arena/robot", indexes=idx, columns=rr.Transform3D.columns(
-        translation=np.column_stack([pose[:, :2], np.zeros(n)]), quaternion=_quat(pose[:, 2])))
+        translation=np.column_stack([pose[k, :2], np.zeros(m)]), quaternion=_quat(pose[k, 2])))
     if moving:
         n_l = lamps.shape[1]
         rec.send_columns("/arena/lamps", indexes=idx, columns=rr.Points2D.columns(
-            positions=lamps[:, :, :2].reshape(-1, 2), colors=[LAMP] * (n * n_l),
-            radii=np.full(n * n_l, 0.015)).partition([n_l] * n))
-    prox = tr["proximity"]
+            positions=lamps[k, :, :2].reshape(-1, 2), colors=[LAMP] * (m * n_l),
+            radii=np.full(m * n_l, 0.015)).partition([n_l] * m))
+    prox = tr["proximity"][k]
     rec.send_columns("/behaviour/proximity", indexes=idx,
                      columns=rr.Scalars.columns(scalars=prox))
     rec.send_columns("/arena/robot/ir", indexes=idx, columns=rr.Points2D.columns(
-        colors=_activity_colors(prox / 1023.0, (70, 70, 70), (255, 30, 30))).partition([8] * n))
+        colors=_activity_colors(prox / 1023.0, (70, 70, 70), (255, 30, 30))).partition([8] * m))
     if spec.uses_light:
-        light = tr["light"]
+        light = tr["light"][k]
         rec.send_columns("/behaviour/light", indexes=idx,
                          columns=rr.Scalars.columns(scalars=light))
         rec.send_columns("/arena/robot/ls", indexes=idx, columns=rr.Points2D.columns(
             colors=_activity_colors((500.0 - light) / 450.0, (120, 100, 0), (255, 230, 0))
-        ).partition([8] * n))
+        ).partition([8] * m))
     # motor signals and rewards belong to steps 1..n-1 (the step they produced)
-    idx1 = [rr.TimeColumn("step", sequence=steps[1:]),
-            rr.TimeColumn("sim_time", duration=steps[1:] * dt)]
-    if n > 1:
+    k1 = k[k >= 1]
+    if k1.size:
+        s1 = offset + k1
+        idx1 = [rr.TimeColumn("step", sequence=s1)]
         rec.send_columns("/behaviour/motors", indexes=idx1,
-                         columns=rr.Scalars.columns(scalars=tr["motors"]))
+                         columns=rr.Scalars.columns(scalars=tr["motors"][k1 - 1]))
         rec.send_columns("/behaviour/reward", indexes=idx1,
-                         columns=rr.Scalars.columns(scalars=tr["reward"]))
+                         columns=rr.Scalars.columns(scalars=tr["reward"][k1 - 1]))
 
 
 def _quat(yaw: np.ndarray) -> np.ndarray:
@@ -594,8 +670,10 @@ def _plot(name: str, origin: str, contents: Any = "$origin/**", window: Any = No
 
 
 def default_blueprint(spec: TaskSpec, index: str = "generation") -> Any:
-    """Arena, network and summary on top, the behaviour (and for evolution the statistics)
-    below; the time panel on the step timeline, where every view has data."""
+    """Arena, network and summary on top. For evolution (index `generation`, the timeline the
+    viewer opens on) the statistics below, on the generation axis, with the replay's behaviour
+    plots in a second tab (they need the `step` timeline); for a replay (index
+    `start`) the behaviour below, on the step timeline it opens on."""
     import rerun.blueprint as rrb
     from rerun.blueprint import archetypes as rba
 
@@ -611,10 +689,10 @@ def default_blueprint(spec: TaskSpec, index: str = "generation") -> Any:
                  "force_position": rba.ForcePosition(enabled=False),
                  "force_collision_radius": rba.ForceCollisionRadius(enabled=False),
                  "force_center": rba.ForceCenter(enabled=False)}
-    graph = rrb.GraphView(name="network (graph)", origin="/network",
+    graph = rrb.GraphView(name="network (graph)", origin="/network/graph",
                           visual_bounds=rrb.VisualBounds2D(x_range=[-g_pad, g_pad],
                                                            y_range=[-g_pad, g_pad]), **no_forces)
-    drawing = rrb.Spatial2DView(name="network (weights)", origin="/network_drawing")
+    drawing = rrb.Spatial2DView(name="network (weights, biases)", origin="/network_drawing")
     window = rrb.VisibleTimeRange("step", start=rrb.TimeRangeBoundary.cursor_relative(
         seq=-spec.steps), end=rrb.TimeRangeBoundary.cursor_relative(seq=0))
     behaviour = [_plot("proximity (step)", "/behaviour/proximity", window=window)]
@@ -622,23 +700,26 @@ def default_blueprint(spec: TaskSpec, index: str = "generation") -> Any:
         behaviour.append(_plot("light (step)", "/behaviour/light", window=window))
     behaviour.append(_plot("motors (step)", "/behaviour/motors", window=window))
     if index == "generation":
-        side = rrb.Vertical(
-            rrb.TextDocumentView(name="summary", origin="/summary"),
-            _plot("fitness", "/evolution/fitness"),
-            _plot("network size", "/evolution/size"),
-            row_shares=[1.6, 1, 1])
-        bottom = rrb.Horizontal(
-            *behaviour,
+        side = rrb.TextDocumentView(name="summary", origin="/summary")
+        evolution = rrb.Horizontal(
+            _plot("fitness (generation)", "/evolution/fitness"),
+            _plot("network size (generation)", "/evolution/size"),
             _plot("evaluations / s", "/evolution", ["/evolution/evals_per_s"]),
-            _plot("population", "/evolution", ["/evolution/population"]))
+            _plot("population", "/evolution", ["/evolution/population"]),
+            column_shares=[3, 3, 2, 2], name="evolution (timeline generation)")
+        bottom = rrb.Tabs(evolution, rrb.Horizontal(*behaviour, name="replays (timeline step)"),
+                          active_tab=0)
+        timeline = "generation"
     else:
         side = rrb.Vertical(rrb.TextDocumentView(name="summary", origin="/summary"),
                             _plot("fitness per start", "/replay"), row_shares=[2, 1])
         bottom = rrb.Horizontal(*behaviour, _plot("reward (step)", "/behaviour/reward",
                                                   window=window))
+        timeline = "step"
     return rrb.Blueprint(
         rrb.Vertical(rrb.Horizontal(arena, graph, drawing, side, column_shares=[1, 1, 1, 1]),
                      bottom, row_shares=[3, 2]),
-        rrb.TimePanel(timeline="step", state="collapsed"),
+        # 25 steps/s: a 40 ms control period plays at the robot's own speed
+        rrb.TimePanel(timeline=timeline, state="collapsed",
+                      fps=1.0 / spec.robot.control_period),
         collapse_panels=True)
-

@@ -16,8 +16,8 @@ Keys:
                  with _TASK appended for another task)
   spawn=true     also stream to a Rerun viewer started on this machine
 
-The recording has timelines `start` (episode number) and `step` / `sim_time` (the episodes laid
-end to end: start k begins at step k * (steps + 1)); see docs/rerun.md.
+The recording has timelines `start` (episode number) and `step` (the episodes laid end to end:
+start k begins at step k * (steps + 1)); see docs/rerun.md.
 """
 
 from __future__ import annotations
@@ -207,7 +207,6 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
                 static=True)
         rollout = Rollout(spec)
         stride = spec.steps + 1
-        dt = spec.robot.control_period
         results, strips = [], []
         lines = [f"### replay on {spec.name}", "", f"genome {source}: {genome.n_hidden} hidden, "
                  f"{genome.n_synapses} synapses", "", "| start | seed | fitness | steps | end |",
@@ -219,7 +218,6 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
             rec.reset_time()
             rec.set_time("start", sequence=k)
             rec.set_time("step", sequence=k * stride)
-            rec.set_time("sim_time", duration=k * stride * dt)
             rec.log("/replay/fitness", rr.Scalars(res.fitness))
             rec.reset_time()
             if res.trace:

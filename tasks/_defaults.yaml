@@ -12,7 +12,8 @@ log:
   rrd: true             # write RUN_DIR/recording.rrd (log=none turns logging off)
   spawn: false          # stream to a Rerun viewer started on this machine
   connect: null         # stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy
-  replay_every: 1       # replay the best individual every N generations into the recording
+  replay_every: 5       # replay the best of every N-th generation (and the last) into the recording
+  replay_stride: 5      # record every 5th control step of a replay (5 Hz); 1 = every step
 robot:
   control_period: 0.04  # s; > the 30 ms serial round trip of N, O and D at 38400 baud
   physics_timestep: 0.02  # s; 2 physics steps per control step, stable with implicitfast
