@@ -86,6 +86,9 @@ def check_config(cfg: dict[str, Any]) -> None:
         raise UserError("generations must be at least 1")
     if cfg["evaluator"] not in ("pool", "ray"):
         raise UserError(f"evaluator={cfg['evaluator']!r} unknown; use pool or ray")
+    from .recording import check_log_config
+
+    check_log_config(cfg)
 
 
 def print_help(task: str) -> None:

@@ -102,6 +102,14 @@ def _log_int(log_cfg: dict[str, Any], key: str, default: int, minimum: int) -> i
     return v
 
 
+def check_log_config(cfg: dict[str, Any]) -> None:
+    """log.replay_every and log.replay_stride are whole numbers (>= 0, >= 1): checked before
+    the run folder is written."""
+    log_cfg = cfg.get("log") or {}
+    _log_int(log_cfg, "replay_every", 5, 0)
+    _log_int(log_cfg, "replay_stride", 5, 1)
+
+
 class RerunRecorder:
     """Streams one run's evolution, and the replays evolve hands it, to Rerun.
 

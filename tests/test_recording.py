@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -18,7 +20,8 @@ from ens3_mj import netdraw
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.errors import UserError
 
-RUN_ARGS = ["task=obstacle", "generations=3", "population=6", "steps=150", "workers=1"]
+RUN_ARGS = ["task=obstacle", "generations=3", "population=6", "steps=150", "workers=1",
+            "log.replay_every=1"]
 RERUN = Path(sys.executable).parent / "rerun"
 
 
@@ -82,17 +85,28 @@ def test_best_fitness_per_generation_equals_history(run_dir: Path) -> None:
 def test_graph_has_one_node_per_neuron_and_one_edge_per_synapse(run_dir: Path) -> None:
     chunks = _chunks(run_dir / "recording.rrd")
     nodes = _rows(chunks["/network/graph"], "GraphNodes:node_ids", "generation")
+    labels = _rows(chunks["/network/graph"], "GraphNodes:labels", "generation")
     edges = _rows(chunks["/network/graph"], "GraphEdges:edges", "generation")
+    weights = _rows(chunks["/network_drawing/weights"], "Points2D:labels", "generation")
+    neurons = _rows(chunks["/network_drawing/neurons"], "Points2D:labels", "generation")
     hist = _history(run_dir)
     assert [g for g, _ in nodes] == [int(r["generation"]) for r in hist]
-    for (g, ids), (_, es), row in zip(nodes, edges, hist, strict=True):
+    for (g, ids), (_, names), (_, es), (_, ws), (_, ns), row in zip(
+            nodes, labels, edges, weights, neurons, hist, strict=True):
         genome = Genome.load(run_dir / "genomes" / f"gen_{g:04d}.json")
         assert len(ids) == genome.n_inputs + genome.n_outputs + int(row["best_hidden"])
         assert len(es) == int(row["best_synapses"]) == genome.n_synapses
         assert sorted(int(i) for i in ids) == sorted(genome.neuron_ids)
         assert {(int(e["first"]), int(e["second"])) for e in es} == set(genome.synapses)
-    beads = _rows(chunks["/network/weights"], "GraphNodes:labels", "generation")
-    assert [len(b) for _, b in beads] == [int(r["best_synapses"]) for r in hist]
+        # the graph view: names only, each once (Rerun's graph labels lose '-' and '_' glyphs)
+        assert names == [genome.label(int(i)) for i in ids] and len(set(names)) == len(names)
+        # the drawing: one label per synapse, with its sign; biases with theirs
+        assert ws == [f"{genome.synapses[k]:+.2f}" for k in sorted(genome.synapses)]
+        for nid, text in zip(ids, ns, strict=True):
+            bias = genome.bias.get(int(nid))
+            assert text == (genome.label(int(nid)) if not bias else
+                            f"{genome.label(int(nid))} b={bias:+.2f}")
+    assert "/network/weights" not in chunks  # no second, overlapping set of weight labels
 
 
 def test_replayed_path_has_a_point_per_step_plus_start(run_dir: Path) -> None:
@@ -107,16 +121,20 @@ def test_replayed_path_has_a_point_per_step_plus_start(run_dir: Path) -> None:
     hist = _history(run_dir)
     assert [g for g, _ in paths] == [int(r["generation"]) for r in hist]  # replay_every=1
     stride = spec.steps + 1
-    prox_steps = [s for s, _ in _rows(chunks["/behaviour/proximity"], "Scalars:scalars", "step")]
+    prox = _rows(chunks["/behaviour/proximity"], "Scalars:scalars", "step")
     for (g, strips), row in zip(paths, hist, strict=True):
         genome = Genome.load(run_dir / "genomes" / f"gen_{g:04d}.json")
         replay = rollout.run(genome, int(row["episode_seed"]), trace=True)
         assert len(strips) == 1 and len(strips[0]) == replay.steps + 1
         assert np.allclose(strips[0], replay.trace["pose"][:, :2])
         assert math.isclose(replay.fitness, float(row["best_task_fitness"]))
-        # the step timeline holds the same replay, from step g * (steps + 1) on
-        mine = [s for s in prox_steps if g * stride <= s < (g + 1) * stride]
-        assert mine == list(range(g * stride, g * stride + replay.steps + 1))
+        # the step timeline holds the same replay from step g * (steps + 1) on, every 5th
+        # step (log.replay_stride) and the last
+        mine = [(s - g * stride, v) for s, v in prox if g * stride <= s < (g + 1) * stride]
+        kept = list(range(0, replay.steps + 1, 5))
+        kept += [replay.steps] if kept[-1] != replay.steps else []
+        assert [k for k, _ in mine] == kept
+        assert np.allclose([v for _, v in mine], replay.trace["proximity"][kept])
 
 
 def test_static_scene_blueprint_and_timelines(run_dir: Path) -> None:
@@ -132,8 +150,12 @@ def test_static_scene_blueprint_and_timelines(run_dir: Path) -> None:
     assert len(obstacles[0][1]) == 5  # tasks/obstacle.yaml has five obstacles
     assert _rows(chunks["/arena/robot/body"], "LineStrips2D:strips")
     timelines = {n for batches in chunks.values() for rb in batches for n in rb.schema.names}
-    assert {"generation", "step", "sim_time"} <= timelines
+    assert {"generation", "step"} <= timelines
     assert "log_time" not in timelines  # recordings depend on the run, not the wall clock
+    # the statistics are plotted against generations only, never against steps
+    for entity, batches in chunks.items():
+        if entity.startswith("/evolution/"):
+            assert all("step" not in rb.schema.names for rb in batches), entity
 
 
 def test_rerun_cli_verifies_the_file(run_dir: Path) -> None:
@@ -261,34 +283,147 @@ def test_netdraw_places_inputs_by_sensor_and_draws_self_loops() -> None:
     assert not np.allclose(edges[(18, 16)].points[::-1], edges[(16, 18)].points)
 
 
-def test_replay_every_n_and_a_replay_passed_in(tmp_path: Path) -> None:
-    from ens3_mj.config import TaskSpec, compose, to_dict
-    from ens3_mj.ens3.algorithm import ENS3
-    from ens3_mj.evaluator import Rollout
-    from ens3_mj.evolve import OUTPUTS, ens3_config, history_row
-    from ens3_mj.recording import make_recorder
-
+def test_replay_every_n_generations_and_the_last(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert _evolve(["task=obstacle", "generations=3", "population=4", "steps=30", "workers=1",
+    assert _evolve(["task=obstacle", "generations=4", "population=4", "steps=30", "workers=1",
                     "log.replay_every=2", f"out={out}"]) == 0
     paths = _rows(_chunks(out / "recording.rrd")["/arena/path"], "LineStrips2D:strips",
                   "generation")
-    assert [g for g, _ in paths] == [0, 2]
-    # the recorder replays on its own thread; a replay evolve passes in is recorded too
-    cfg = to_dict(compose("light", ["steps=30", "population=4", "log.replay_every=0"]))
+    assert [g for g, _ in paths] == [0, 2, 3]
+
+
+def test_recorder_records_what_it_is_handed(tmp_path: Path) -> None:
+    """The recorder runs nothing: a generation and a replay made here are what the file holds."""
+    from ens3_mj.config import TaskSpec, compose, to_dict
+    from ens3_mj.ens3.algorithm import ENS3
+    from ens3_mj.evaluator import Rollout
+    from ens3_mj.evolve import OUTPUTS, ens3_config
+    from ens3_mj.recording import make_recorder
+
+    cfg = to_dict(compose("light", ["steps=30", "population=4", "log.replay_stride=4"]))
     spec = TaskSpec.from_config(cfg)
     rec = make_recorder(cfg, spec, tmp_path / "direct")
-    assert rec.wants_replays is False
     algo = ENS3(ens3_config(cfg), spec.input_labels, OUTPUTS, seed=1)
     seed, genomes = algo.ask()
     rollout = Rollout(spec)
     result = algo.tell([rollout.run(g, seed).fitness for g in genomes])
+    rec.log_generation(result, 0.5)
     replay = rollout.run(result.best_genome, seed, trace=True)
-    rec.log_generation(result, history_row(result), 0.5, replay)
+    rec.log_replay(0, replay)
     rec.close()
     chunks = _chunks(tmp_path / "direct" / "recording.rrd")
     strips = _rows(chunks["/arena/path"], "LineStrips2D:strips", "generation")
     assert len(strips) == 1 and len(strips[0][1][0]) == replay.steps + 1
     light = _rows(chunks["/behaviour/light"], "Scalars:scalars", "step")
-    assert len(light) == replay.steps + 1 and len(light[0][1]) == 8
+    assert [s for s, _ in light] == [0, 4, 8, 12, 16, 20, 24, 28, 30]
+    assert np.allclose([v for _, v in light], replay.trace["light"][[s for s, _ in light]])
+    motors = _rows(chunks["/behaviour/motors"], "Scalars:scalars", "step")
+    assert [s for s, _ in motors] == [4, 8, 12, 16, 20, 24, 28, 30]  # steps 1.. produce them
     assert _rows(chunks["/arena/lamps"], "Points2D:positions")  # the light task's lamp
+    summary = _rows(chunks["/summary"], "TextDocument:text", "generation")
+    texts = [t[0] for _, t in summary]
+    assert len(texts) == 2 and "**replay**: running" in texts[0]  # then its outcome
+    assert f"**replay**: fitness {replay.fitness:.2f}" in texts[1]
+    speed = _rows(chunks["/evolution/evals_per_s"], "Scalars:scalars", "generation")
+    assert speed == [(0, [4 / 0.5])]
+
+
+@pytest.mark.parametrize("key, value", [("replay_every", "abc"), ("replay_every", "-1"),
+                                        ("replay_stride", "0"), ("replay_stride", "1.5")])
+def test_bad_log_setting_is_one_line_and_exit_2(tmp_path: Path, key: str, value: str) -> None:
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.evolve", "task=obstacle",
+                        "generations=1", "population=4", "steps=20", "workers=1",
+                        f"log.{key}={value}", f"out={tmp_path / 'run'}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"log.{key}" in lines[0], r.stderr
+
+
+def _verify(path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_killed_run_and_its_resume_leave_verifiable_parts(tmp_path: Path) -> None:
+    """kill -9 of a real evolve mid-run, then resume: every part passes `rerun rrd verify`,
+    and the killed part keeps the generations it had flushed."""
+    import signal
+
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", "task=obstacle",
+                             "generations=200", "population=4", "steps=60", "workers=1",
+                             "log.replay_every=1", f"out={out}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "history.csv").exists() or len(_history(out)) < 3:
+            assert proc.poll() is None and time.monotonic() < deadline, "evolve did not run"
+            time.sleep(0.05)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    first = out / "recording.rrd"
+    assert _verify(first).returncode != 0  # cut off: no footer (what the resume repairs)
+    done = json.loads((out / "checkpoint.json").read_text())["generation"]  # next to run
+    assert _evolve([f"resume={out}", f"generations={done + 2}"]) == 0
+    for part in (first, out / "recording_part2.rrd"):
+        r = _verify(part)
+        assert r.returncode == 0, (part.name, r.stderr[-2000:])
+    # the repaired part holds the statistics of at least the generations before the last one
+    logged = [g for g, _ in _rows(_chunks(first)["/evolution/fitness/best"],
+                                  "Scalars:scalars", "generation")]
+    assert logged == list(range(len(logged))) and len(logged) >= done - 1
+    ids = {RrdReader(str(p)).recordings()[0].recording_id for p in (first, out /
+                                                                  "recording_part2.rrd")}
+    assert len(ids) == 1  # `rerun RUN_DIR/recording*.rrd` opens them as one run
+    later = _rows(_chunks(out / "recording_part2.rrd")["/evolution/fitness/best"],
+                  "Scalars:scalars", "generation")
+    assert [g for g, _ in later] == [done, done + 1]
+
+
+def test_spawned_viewer_listens_on_loopback_only() -> None:
+    """log.spawn's viewer command binds 127.0.0.1 (rerun's own default is 0.0.0.0); run here
+    as a bare gRPC server, since this machine has no display for the viewer."""
+    from ens3_mj.recording import viewer_command
+
+    port = 9000 + os.getpid() % 500
+    cmd = viewer_command(port)
+    assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
+    proc = subprocess.Popen([*cmd, "--serve-grpc"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env={**os.environ,
+                                                            "RERUN_APP_ONLY": "true"})
+    try:
+        listening: set[str] = set()
+        deadline = time.monotonic() + 30
+        while not listening and time.monotonic() < deadline:
+            time.sleep(0.2)
+            for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                if state == "0A" and int(local.split(":")[1], 16) == port:  # LISTEN
+                    listening.add(local.split(":")[0])
+        assert listening == {"0100007F"}  # 127.0.0.1, little-endian hex
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_every_snippet_of_docs_rerun_md_runs(run_dir: Path, tmp_path: Path) -> None:
+    """The ```python blocks of docs/rerun.md, with RUN_DIR set to a real (resumed) run."""
+    import contextlib
+    import io
+    import re
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    assert _evolve([f"resume={run}", "generations=4"]) == 0
+    doc = (Path(__file__).parent.parent / "docs" / "rerun.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", doc, re.S)
+    assert len(blocks) >= 2
+    for code in blocks:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            exec(compile(code.replace("RUN_DIR", str(run)), "docs/rerun.md", "exec"), {})
+        assert buf.getvalue().strip(), code
