@@ -60,7 +60,7 @@ DEFAULT_PORT = 9876
 COLLISION_TOLERANCE = 0.0015  # m: centre closer than radius + this to a surface = contact
 GRAPH_SCALE = 200.0  # netdraw units -> graph view units
 MAX_WEIGHT_LABELS = 16  # more synapses than this: weights on hover only, the labels would pile up
-FOOTER_MAGIC = b"RRF2FOOT"  # an .rrd file ends with its footer: magic + 4-byte version
+FOOTER_MAGIC = b"RRF2FOOT"  # an .rrd file ends with its footer: this magic, a 4-byte version
 
 # colours (RGB)
 WALL = (150, 150, 150)
@@ -115,7 +115,8 @@ class RerunRecorder:
 
     The file is flushed after every generation and every replay, so a run killed at any point
     leaves a recording that holds everything up to its last generation; it only lacks the
-    footer, which the resume adds back (`repair_recording`) before it writes the next part."""
+    footer, which the resume adds back (`repair_recording`) before it writes the next part.
+    A run that ends (or is interrupted with Ctrl-C) compacts its file (`compact_recording`)."""
 
     def __init__(self, cfg: dict[str, Any], spec: TaskSpec, run_dir: Path,
                  resumed: bool = False) -> None:
@@ -208,8 +209,10 @@ class RerunRecorder:
         self.rec.flush()
 
     def close(self) -> None:
-        """Flush and close the recording (the file gets its footer)."""
+        """Flush and close the recording (the file gets its footer), then compact it."""
         close_stream(self.rec)
+        if self.path is not None and self.path.is_file():
+            compact_recording(self.path)
 
 
 def make_recorder(cfg: dict[str, Any], spec: TaskSpec, run_dir: Path,
@@ -270,25 +273,44 @@ def has_footer(path: Path) -> bool:
         return False
 
 
+def _optimized(path: Path, why: str) -> bool:
+    """Rewrite `path` with `rerun rrd optimize --continue-on-error` (chunks compacted, every
+    complete message kept, a footer written) into a temporary file that then replaces it; the
+    file stays as it was when that fails."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        r = subprocess.run([rerun_binary(), "rrd", "optimize", "--continue-on-error", str(path),
+                            "-o", str(tmp)], capture_output=True, text=True, timeout=600,
+                           env={**os.environ, "RERUN_APP_ONLY": "true"})
+        ok = r.returncode == 0 and has_footer(tmp)
+        err = r.stderr.strip().splitlines()[-1:] if not ok else []
+    except (OSError, subprocess.SubprocessError) as exc:
+        ok, err = False, [str(exc)]
+    if not ok:
+        tmp.unlink(missing_ok=True)
+        log.warning("rerun: could not %s %s (%s)", why, path, " ".join(err)[-200:])
+        return False
+    os.replace(tmp, path)
+    return True
+
+
 def repair_recording(path: Path) -> bool:
     """Give a recording whose writer was killed (no footer, perhaps a torn last message) its
-    footer back, keeping every complete message: `rerun rrd merge --continue-on-error` into a
-    temporary file, which then replaces it. True if it was repaired."""
+    footer back, keeping every complete message. True if it was repaired."""
     path = Path(path)
     if has_footer(path):
         return False
-    tmp = path.with_name(path.name + ".repair")
-    r = subprocess.run([rerun_binary(), "rrd", "merge", "--continue-on-error", str(path),
-                        "-o", str(tmp)], capture_output=True, text=True, timeout=600,
-                       env={**os.environ, "RERUN_APP_ONLY": "true"})
-    if r.returncode != 0 or not has_footer(tmp):
-        tmp.unlink(missing_ok=True)
-        log.warning("rerun: could not repair %s (%s); it opens with `rerun %s` but fails "
-                    "`rerun rrd verify`", path, r.stderr.strip()[-200:], path)
-        return False
-    os.replace(tmp, path)
-    log.info("rerun: %s was cut off (killed run); added its footer", path)
-    return True
+    if _optimized(path, "repair"):
+        log.info("rerun: %s was cut off (killed run); rewrote it with its footer", path)
+        return True
+    return False
+
+
+def compact_recording(path: Path) -> bool:
+    """Merge the file's many small chunks (a few per entity and generation, as they were
+    flushed) into a few large ones: the viewer, above all the web viewer, loads a file of
+    few chunks several times faster. About 0.2 s for a 4 MB file."""
+    return _optimized(Path(path), "compact")
 
 
 # -- streams ---------------------------------------------------------------------------------

@@ -152,6 +152,9 @@ def test_static_scene_blueprint_and_timelines(run_dir: Path) -> None:
     timelines = {n for batches in chunks.values() for rb in batches for n in rb.schema.names}
     assert {"generation", "step"} <= timelines
     assert "log_time" not in timelines  # recordings depend on the run, not the wall clock
+    # compacted at the end of the run: one chunk of statistics, not one per generation
+    best = [rb for rb in chunks["/evolution/fitness/best"] if "generation" in rb.schema.names]
+    assert len(best) == 1 and best[0].num_rows == 3
     # the statistics are plotted against generations only, never against steps
     for entity, batches in chunks.items():
         if entity.startswith("/evolution/"):
