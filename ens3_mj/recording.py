@@ -32,6 +32,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import threading
 import time
 import urllib.parse
 import uuid
@@ -126,21 +127,49 @@ class RerunRecorder:
         self.replay_every = _log_int(log_cfg, "replay_every", 5, 0)
         self.sample_every = _log_int(log_cfg, "replay_stride", 5, 1)
         self.last_generation = int(cfg["generations"]) - 1
-        self.path = None
-        if log_cfg.get("rrd"):
-            if resumed:
-                for part in recording_parts(run_dir):
-                    repair_recording(part)
-            self.path = recording_path(run_dir, resumed)
+        self.path = recording_path(run_dir, resumed) if log_cfg.get("rrd") else None
         self._summaries: dict[int, list[str]] = {}
-        blueprint = default_blueprint(spec, "generation")
-        self.rec = open_stream(APP_ID, run_recording_id(cfg, run_dir), self.path,
-                               spawn=bool(log_cfg.get("spawn")), connect=log_cfg.get("connect"),
-                               blueprint=blueprint)
-        self.rec.send_recording_name(f"{spec.name} {Path(run_dir).name}")
-        log_scene(self.rec, spec)
-        log_evolution_styles(self.rec)
-        self.rec.flush()
+        self._rec: rr.RecordingStream | None = None
+        self._error: BaseException | None = None
+        args = (cfg, run_dir, resumed, bool(log_cfg.get("spawn")), log_cfg.get("connect"))
+        if args[3] or args[4]:  # a viewer that cannot be reached fails here, before any work
+            self._open(*args)
+            self._opening = None
+        else:  # importing Rerun (~0.5 s) overlaps the start of the evaluation workers
+            self._opening = threading.Thread(target=self._open_quietly, args=args,
+                                             name="ens3-mj-recording", daemon=True)
+            self._opening.start()
+
+    def _open(self, cfg: dict[str, Any], run_dir: Path, resumed: bool, spawn: bool,
+              connect: str | None) -> None:
+        if self.path is not None and resumed:
+            for part in recording_parts(run_dir):
+                if part != self.path:
+                    repair_recording(part)
+        rec = open_stream(APP_ID, run_recording_id(cfg, run_dir), self.path, spawn=spawn,
+                          connect=connect, blueprint=default_blueprint(self.spec, "generation"))
+        rec.send_recording_name(f"{self.spec.name} {Path(run_dir).name}")
+        log_scene(rec, self.spec)
+        log_evolution_styles(rec)
+        rec.flush()
+        self._rec = rec
+
+    def _open_quietly(self, *args: Any) -> None:
+        try:
+            self._open(*args)
+        except BaseException as exc:  # noqa: BLE001 - raised again on the first use
+            self._error = exc
+
+    @property
+    def rec(self) -> rr.RecordingStream:
+        """The stream, once it is open (waits for the opening thread)."""
+        opening = self._opening
+        if opening is not None:
+            opening.join()
+        if self._error is not None:
+            raise self._error
+        assert self._rec is not None
+        return self._rec
 
     def replay_due(self, generation: int) -> bool:
         """Whether generation's best is replayed into the recording: every log.replay_every-th
@@ -210,7 +239,11 @@ class RerunRecorder:
 
     def close(self) -> None:
         """Flush and close the recording (the file gets its footer), then compact it."""
-        close_stream(self.rec)
+        try:
+            rec = self.rec
+        except Exception:  # noqa: BLE001 - it never opened: nothing to close
+            return
+        close_stream(rec)
         if self.path is not None and self.path.is_file():
             compact_recording(self.path)
 
