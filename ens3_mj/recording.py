@@ -217,7 +217,7 @@ class RerunRecorder:
                  f"{evals:.1f} evaluations/s ({wall_s:.2f} s) · episode seed {result.episode_seed}"]
         if self.replay_due(g):
             self._summaries[g] = lines
-            lines = [*lines, "", "**replay**: running"]
+            lines = [*lines, "", "**replay**: pending (evolve runs it beside the next generation)"]
         rec.log("/summary", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
         rec.reset_time()
         rec.flush()

@@ -325,7 +325,7 @@ def test_recorder_records_what_it_is_handed(tmp_path: Path) -> None:
     assert _rows(chunks["/arena/lamps"], "Points2D:positions")  # the light task's lamp
     summary = _rows(chunks["/summary"], "TextDocument:text", "generation")
     texts = [t[0] for _, t in summary]
-    assert len(texts) == 2 and "**replay**: running" in texts[0]  # then its outcome
+    assert len(texts) == 2 and "**replay**: pending" in texts[0]  # then its outcome
     assert f"**replay**: fitness {replay.fitness:.2f}" in texts[1]
     speed = _rows(chunks["/evolution/evals_per_s"], "Scalars:scalars", "generation")
     assert speed == [(0, [4 / 0.5])]
@@ -392,7 +392,11 @@ def test_spawned_viewer_listens_on_loopback_only() -> None:
     as a bare gRPC server, since this machine has no display for the viewer."""
     from ens3_mj.recording import viewer_command
 
-    port = 9000 + os.getpid() % 500
+    import socket
+
+    with socket.socket() as s:  # a port that is free now
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     cmd = viewer_command(port)
     assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
     proc = subprocess.Popen([*cmd, "--serve-grpc"], stdout=subprocess.DEVNULL,
