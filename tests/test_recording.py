@@ -390,9 +390,9 @@ def test_killed_run_and_its_resume_leave_verifiable_parts(tmp_path: Path) -> Non
 def test_spawned_viewer_listens_on_loopback_only() -> None:
     """log.spawn's viewer command binds 127.0.0.1 (rerun's own default is 0.0.0.0); run here
     as a bare gRPC server, since this machine has no display for the viewer."""
-    from ens3_mj.recording import viewer_command
-
     import socket
+
+    from ens3_mj.recording import viewer_command
 
     with socket.socket() as s:  # a port that is free now
         s.bind(("127.0.0.1", 0))
