@@ -91,6 +91,9 @@ def check_config(cfg: dict[str, Any]) -> None:
     TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
     ens3_config(cfg)
     check_algorithm(cfg)  # algorithm: ens3 | neat | cmaes and its section
+    from .recording import check_log_config
+
+    check_log_config(cfg)
 
 
 def print_help(task: str) -> int:
@@ -301,8 +304,9 @@ def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history: list[dict],
            timing: list[dict], best: dict) -> int:
-    from .evaluator import Rollout, make_evaluator
+    from .evaluator import make_evaluator
     from .recording import make_recorder
+    from .replays import BackgroundReplays
 
     generations = int(cfg["generations"])
     # the recorder first: a viewer that cannot be reached must fail before workers start
@@ -311,7 +315,7 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
         emit(f"evaluating generation {algo.generation}: {algo.population_size} networks x "
              f"{spec.steps} steps each (a line per finished generation follows)")
     evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
-    replayer = Rollout(spec) if recorder.wants_replays else None
+    replays = BackgroundReplays(spec, recorder.log_replay) if recorder.replay_every else None
     t_start = time.perf_counter()
     done_here = 0
     try:
@@ -330,10 +334,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                         "genome": result.best_genome.to_dict()}
             _writing(run, f"generation {result.generation}", run.write_generation,
                      history, timing, result, best, algo.state_dict())
-            replay = None
-            if replayer is not None and recorder.replay_due(result.generation):
-                replay = replayer.run(result.best_genome, seed, trace=True)
-            recorder.log_generation(result, row, wall, replay)
+            recorder.log_generation(result, wall)
+            if replays is not None and recorder.replay_due(result.generation):
+                replays.submit(result.generation, result.best_genome, seed)
             done_here += 1
             per_gen = (time.perf_counter() - t_start) / done_here
             emit(runinfo.progress_line(row, generations, len(genomes) / wall,
@@ -348,6 +351,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                   "there is nothing to resume; start the run again", file=sys.stderr)
         return 130
     finally:
+        if replays is not None:
+            replays.close()
         evaluator.close()
         recorder.close()
     _, plot_note = runinfo.summary_png(run.path)
