@@ -420,6 +420,7 @@ SCHEMA: dict[str, Rule] = {
     "log.spawn": Rule("bool"),
     "log.connect": Rule("str", null=True),
     "log.replay_every": Rule("int", 0, MAX_GENERATIONS, hint="0 = never"),
+    "log.replay_stride": Rule("int", 1, 1000, hint="1 = every control step"),
     "robot.control_period": Rule("float", 1e-4, 10.0),
     "robot.physics_timestep": Rule("float", 1e-5, 1.0),
     "robot.max_speed": Rule("float", 1e-3, 127.0),
@@ -451,7 +452,7 @@ OPTIONAL = {"ray_address", "out", "terminate_on_collision", "fitness", "schedule
             # keys added with issue 11/12: a run saved before them has none (config.py
             # _robot_keys gives such a run its old world back)
             "robot.noise.motor", "robot.latency_steps", "robot.ir_model", "robot.ir",
-            "selection.method",
+            "selection.method", "log.replay_stride",
             "arena.wall_height", "arena.wall_thickness", "arena.obstacles", "arena.lamps",
             "arena.lamp_motion", "arena.min_lamp_distance", "arena.size"}
 
