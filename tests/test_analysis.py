@@ -247,13 +247,15 @@ def test_reference_controllers_explore_and_follow_walls():
     cov = {n: float(np.median([r.coverage[1] for r in v])) for n, v in res.items()}
     assert cov["braitenberg_explorer"] > 0.45 and cov["braitenberg_explorer"] > cov[
         "wall_follower"], cov
-    # the wall follower: a wall within about 10 cm on its left most of the time, on the right
-    # rarely
+    # the wall follower: a wall within about 3 cm on its left most of the time, on the right
+    # rarely. "Near" is the reading above the sensor's own drawn floor: in the measured IR model
+    # a floor alone can exceed 100 counts (floors 28..160 in these seeds), and the nominal
+    # response R(d) is 36 counts at 30 mm, 52 at 25 mm (docs/sensors.md), so > 40 = within ~3 cm
     long = dataclasses.replace(spec, steps=6000, terminate_on_collision=False)
     for r in Rollout(long).run_starts(reference("wall_follower"), [1000, 1001, 1002], True):
-        prox = r.trace["proximity"]
-        assert np.mean(prox[:, :2].max(axis=1) > 100) > 0.6
-        assert np.mean(prox[:, 4:6].max(axis=1) > 100) < 0.3
+        sig = r.trace["proximity"] - r.trace["ir_floor"][0]
+        assert np.mean(sig[:, :2].max(axis=1) > 40) > 0.6
+        assert np.mean(sig[:, 4:6].max(axis=1) > 40) < 0.3
     refs = {n: (float(np.median([r.coverage[1] for r in v])),
                 float(np.median([r.clearance for r in v]))) for n, v in res.items()}
     for name, (c, cl) in refs.items():
