@@ -188,7 +188,8 @@ def _config_of(plan: Plan) -> dict[str, Any]:
 
 
 def _strip(cfg: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in cfg.items() if k not in EXECUTION_KEYS}
+    # provenance (evolve writes it into config.yaml) says where a run came from, not what it is
+    return {k: v for k, v in cfg.items() if k not in EXECUTION_KEYS and k != "provenance"}
 
 
 def finished(run: Path, generations: int) -> bool:
