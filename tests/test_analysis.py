@@ -247,15 +247,16 @@ def test_reference_controllers_explore_and_follow_walls():
     cov = {n: float(np.median([r.coverage[1] for r in v])) for n, v in res.items()}
     assert cov["braitenberg_explorer"] > 0.45 and cov["braitenberg_explorer"] > cov[
         "wall_follower"], cov
-    # the wall follower: a wall within about 3 cm on its left most of the time, on the right
+    # the wall follower: a wall within about 35 mm on its left most of the time, on the right
     # rarely. "Near" is the reading above the sensor's own drawn floor: in the measured IR model
-    # a floor alone can exceed 100 counts (floors 28..160 in these seeds), and the nominal
-    # response R(d) is 36 counts at 30 mm, 52 at 25 mm (docs/sensors.md), so > 40 = within ~3 cm
+    # a floor alone can exceed 100 counts (floors 28..160 in these seeds) and the range is about
+    # 60 mm (the old test's "within 10 cm", > 100 counts, is beyond it). The nominal response
+    # R(d) is 25 counts at 35 mm, 5 noise sd (docs/sensors.md): > 25 = a wall within ~35 mm
     long = dataclasses.replace(spec, steps=6000, terminate_on_collision=False)
     for r in Rollout(long).run_starts(reference("wall_follower"), [1000, 1001, 1002], True):
         sig = r.trace["proximity"] - r.trace["ir_floor"][0]
-        assert np.mean(sig[:, :2].max(axis=1) > 40) > 0.6
-        assert np.mean(sig[:, 4:6].max(axis=1) > 40) < 0.3
+        assert np.mean(sig[:, :2].max(axis=1) > 25) > 0.6
+        assert np.mean(sig[:, 4:6].max(axis=1) > 25) < 0.3
     refs = {n: (float(np.median([r.coverage[1] for r in v])),
                 float(np.median([r.clearance for r in v]))) for n, v in res.items()}
     for name, (c, cl) in refs.items():
