@@ -90,7 +90,9 @@ BAD_GENOMES = [  # (genome file key, task, what the one line must name)
     ("in15", "light", "15 inputs"),
     ("obstacle", "light", "do not match task light"),
     ("good", "obstacle", "do not match task obstacle"),
-    ("nan", "light", "on test inputs"),
+    # weights of 1e308 give NaN outputs; the genome loader now refuses them first (|w| <= 1e6,
+    # ens3_mj/ens3/genome.py), so no file reaches the check on test inputs
+    ("nan", "light", "must be a finite number in"),
     ("broken", "light", "broken.json"),
     ("missing", "light", "not found"),
 ]
