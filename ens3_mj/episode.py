@@ -259,8 +259,13 @@ class Episode:
 
     # -- one control step -------------------------------------------------------------------
     def act(self, data: mujoco.MjData, action: np.ndarray) -> None:
-        """Apply the two motor signals (in [-1, 1]) for the coming control period."""
+        """Apply the two motor signals (in [-1, 1]) for the coming control period. A NaN or
+        infinite signal is refused (ValueError) before it reaches MuJoCo's controls: the
+        lockstep evaluator scores such a rollout as failed, and so must every caller."""
         m = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        if not (math.isfinite(m[0]) and math.isfinite(m[1])):
+            raise ValueError(f"non-finite motor signals {m.tolist()}: the controller's outputs "
+                             "must be finite numbers")
         self.motors = m
         speed = m * self.max_speed
         data.ctrl[:2] = self.wheel_commands(np.rint(speed) if self.quantize else speed)

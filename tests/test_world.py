@@ -229,3 +229,15 @@ def test_serial_link_latency_is_zero_or_one_control_period():
     ages = reading_age("light", baud=38400, trials=3, steps=12)
     assert sum(ages.values()) == 3 * 10
     assert set(ages) <= {0, 1, 2}  # 2 only when a loaded machine makes the loop overrun
+
+
+def test_composer_task_refuses_non_finite_actions():
+    # the composer path (ens3_mj.load) stops a NaN action before MuJoCo's controls, as the
+    # lockstep evaluator fails such a rollout (issue 14)
+    import ens3_mj
+
+    env = ens3_mj.load("obstacle", seed=0)
+    env.reset()
+    env.step([0.5, 0.5])
+    with pytest.raises(ValueError, match="non-finite motor signals"):
+        env.step([float("nan"), 0.5])
