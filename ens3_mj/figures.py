@@ -74,6 +74,7 @@ def fig_performance(run_dirs: list[str | Path], title: str, path: str | Path | N
     fig.tight_layout()
     if path:
         fig.savefig(path, dpi=110)
+        plt.close(fig)  # saved: do not keep it open (pyplot holds every figure)
     return fig
 
 
@@ -166,4 +167,5 @@ def fig_study(rows: dict[str, dict[int, dict]], metrics: list[tuple[str, str]],
     fig.tight_layout()
     if path:
         fig.savefig(path, dpi=110)
+        plt.close(fig)  # saved: do not keep it open (pyplot holds every figure)
     return fig
