@@ -87,6 +87,13 @@ def check_algorithm(cfg: Mapping[str, Any]) -> None:
     """Every check of the algorithm's settings, without starting a run (evolve's check_config
     calls it before any folder is made)."""
     name = algorithm_name(cfg)
+    library = {"neat": "neat", "cmaes": "cmaes"}.get(name)
+    if library is not None:
+        import importlib.util
+
+        if importlib.util.find_spec(library) is None:
+            raise UserError(f"algorithm={name} needs the {library} library, which is not "
+                            "installed; install it with pip install -e '.[compare]'")
     if name == "neat":
         from .neat_adapter import neat_config
 
