@@ -361,3 +361,16 @@ def test_recording_and_replay(tmp_path, algorithm):
                         f"out={rrd}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert rrd.stat().st_size > 0
+
+
+def test_missing_library_is_one_line_naming_the_extra(monkeypatch):
+    import importlib.util
+
+    from ens3_mj.algorithms import check_algorithm
+    from ens3_mj.errors import UserError
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "neat" else real(name, *a))
+    with pytest.raises(UserError, match=r"pip install -e '\.\[compare\]'"):
+        check_algorithm({"algorithm": "neat"})
