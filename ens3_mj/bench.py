@@ -1,29 +1,37 @@
-"""`python -m ens3_mj.bench [quick=true]`: the evaluator against its limit and the composer loop.
+"""`python -m ens3_mj.bench [quick=true]`: the evaluator against the same work in C.
 
-Everything runs on the obstacle world with one population of evolved-looking genomes and one
+Everything runs on the obstacle world (the defaults) with one realistic population and one
 seed, measured side by side in one process (each figure the median of `reps` interleaved
 repetitions, so a neighbour's load hits all of them alike):
 
-  limit         open-loop `mujoco.rollout` of the same world from the same start state, as
-                many physics steps as the evaluator's episodes took, on 1 thread and on all
-                cores (a control step = `substeps` physics steps; no sensing, no controller)
+  population    ens3_mj/_bench/population.json: genomes from the generations of a real
+                evolution run in the current world (the file's `made_by` gives the command)
+  limit         the same work in C: the wheel commands the evaluator sent in these very
+                episodes, replayed open loop with `mujoco.rollout` from the same start states,
+                on a copy of the model whose sensors are computed once per control period
+                (`sensing_model`: the same 40 rangefinder casts at the same poses); the replay
+                reproduces the evaluator's poses bit for bit (checked every run). On 1 thread
+                and on `workers` threads
   composer      the `ens3_mj.load("obstacle")` Environment loop with the same networks
-  evaluator     `make_evaluator` on 1 worker (in process) and on all workers (pool)
+  evaluator     `LocalEvaluator` (1 worker, in process) and `PoolEvaluator` (`workers`)
   many starts   one genome from 8 starts with traces (the analysis and reproduce path):
                 `Rollout.run` one start after another against `Rollout.run_starts`
 
-and prints control steps per second, the ratios, the peak memory per worker, an estimate of a
-paper-scale obstacle run (200 generations x 50 x 5000 steps) and, without quick=true, the wall
-time of one such run (`python -m ens3_mj.evolve task=obstacle`, skip it with paper=false).
-The last line is `ratios: evaluator/limit=R scaling=S vs_composer=C`.
+so evaluator/limit is the share of the machine's C floor the evaluator reaches. It prints
+control steps per second, the ratios, the peak memory per worker, an estimate of a paper-scale
+obstacle run (200 generations x 50 x 5000 steps) and, without quick=true, the wall time of one
+such run (`python -m ens3_mj.evolve task=obstacle`, skip it with paper=false), then the CPU
+model and the free parallelism. The last line is
+`ratios: evaluator/limit=R scaling=S vs_composer=C`.
 
-    python -m ens3_mj.bench quick=true          # under a minute
-    python -m ens3_mj.bench                     # a few minutes, plus the paper-scale run
+    python -m ens3_mj.bench quick=true          # about a minute
+    python -m ens3_mj.bench paper=false         # a few minutes
     python -m ens3_mj.bench paper=false reps=5 population=50 steps=5000
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import platform
@@ -33,17 +41,16 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from .config import TaskSpec, compose, load_spec, to_dict
+from .config import TaskSpec, load_spec
 from .ens3.genome import Genome
 from .ens3.network import Network
-from .ens3.variation import VariationParams, mutate
-from .episode import episode_seed
 from .errors import UserError, run_cli
 from .evaluator import (
     LocalEvaluator,
@@ -85,18 +92,17 @@ def parse(argv: list[str]) -> dict:
     return opts
 
 
-def bench_population(spec: TaskSpec, n: int, seed: int) -> list[Genome]:
-    """Networks as evolution makes them: k passes of the task's variation operator from the
-    start network, k = 1..n (so from barely changed to well grown)."""
-    cfg = to_dict(compose("obstacle"))
-    params = VariationParams.from_mapping(cfg["variation"])
-    rng = np.random.default_rng(seed)
-    out = []
-    g = Genome.initial(spec.input_labels, OUTPUTS)
-    for _ in range(n):
-        g = mutate(g, params, rng)
-        out.append(g)
-    return out
+POPULATION = Path(__file__).parent / "_bench" / "population.json"
+
+
+def bench_population(n: int | None = None) -> tuple[list[Genome], str]:
+    """The shipped population (ens3_mj/_bench/population.json: genomes of a real evolution run
+    in the current world; its `made_by` says how it was made), the first `n` of it (all when
+    None or more), and that description."""
+    doc = json.loads(POPULATION.read_text())
+    genomes = [Genome.from_dict(g, where=f"{POPULATION.name} genome {k}")
+               for k, g in enumerate(doc["genomes"])]
+    return genomes[:n] if n else genomes, doc["made_by"]
 
 
 def cpu_model() -> str:
@@ -111,29 +117,112 @@ def cpu_model() -> str:
 
 # -- the measurements ------------------------------------------------------------------------
 
-def limit_rate(spec: TaskSpec, model: mujoco.MjModel, physics_steps: int, nbatch: int,
-               threads: int, seed: int) -> float:
-    """Control steps/s of open-loop mujoco.rollout over `physics_steps` physics steps."""
-    ep = Lockstep(spec, model=model, slots=1).episode
+def sensing_model(spec: TaskSpec) -> mujoco.MjModel:
+    """The task's model with sensors on and every sensor computed once per control period.
+
+    Each sensor gets a one-sample history and interval (control period, phase -dt/2), so an
+    open-loop `mj_step` loop computes the 40 rangefinders (and the 4 wheel sensors) in the
+    position stage of the first physics step of each control step after the first (time =
+    k x control period, half a physics step clear of the rounding of `d.time`): the same casts
+    at the same poses as the evaluator's sensing `mj_step1`. Physics is unchanged: sensors
+    feed nothing back.
+    """
+    from .tasks import make_task
+
+    root = make_task(spec).root_entity.mjcf_model
+    ms = mujoco.MjSpec.from_string(root.to_xml_string(), assets=root.get_assets())
+    period, dt = spec.robot.control_period, spec.robot.physics_timestep
+    for sensor in ms.sensors:
+        sensor.nsample = 1
+        sensor.interval = [period, -dt / 2]
+    model = ms.compile()
+    model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    return model
+
+
+@dataclass
+class Recorded:
+    """One evaluator episode as open-loop work: its start state and the wheel commands it
+    sent, one row per control step."""
+
+    qpos: np.ndarray  # after the evaluator's reset (mj_resetData, start pose, mj_forward)
+    warmstart: np.ndarray
+    ctrl: np.ndarray  # (steps, 2)
+    trace: dict[str, np.ndarray]
+
+    def state(self, model: mujoco.MjModel) -> np.ndarray:
+        """The start as `model`'s mjSTATE_FULLPHYSICS (its own history buffers, reset)."""
+        full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        d = mujoco.MjData(model)
+        d.qpos[:] = self.qpos
+        state = np.empty(mujoco.mj_stateSize(model, full))
+        mujoco.mj_getState(model, d, state, full)
+        return state
+
+
+def record_controls(spec: TaskSpec, model: mujoco.MjModel, genomes: list[Genome], seed: int
+                    ) -> list[Recorded]:
+    """Run the evaluator with traces (untimed) and keep what an open-loop replay needs."""
+    engine = Lockstep(spec, model=model)
+    results = engine.run(genomes, seed, trace=True)
+    ep = engine.episode
     d = mujoco.MjData(model)
-    mujoco.mj_resetData(model, d)
-    ep.reset(d, episode_seed(seed))  # the evaluator's start state
-    spec_full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(model, spec_full))
-    mujoco.mj_getState(model, d, state, spec_full)
-    nstep = max(1, math.ceil(physics_steps / nbatch))
-    rng = np.random.default_rng(seed)
-    # piecewise-constant integer wheel speeds, held for a control period, as the robot gets
-    held = rng.integers(-10, 11, (nbatch, math.ceil(nstep / spec.substeps), model.nu))
-    control = np.repeat(held, spec.substeps, axis=1)[:, :nstep].astype(float)
-    init = np.tile(state, (nbatch, 1))
-    datas = [mujoco.MjData(model) for _ in range(threads)]
-    with mj_rollout.Rollout(nthread=threads if threads > 1 else 0) as r:
-        r.rollout(model, datas if threads > 1 else datas[0], init[:1], control[:1, :10])
-        t0 = time.perf_counter()
-        r.rollout(model, datas if threads > 1 else datas[0], init, control)
-        wall = time.perf_counter() - t0
-    return nbatch * nstep / spec.substeps / wall
+    out = []
+    for r in results:
+        mujoco.mj_resetData(model, d)
+        ep.start(d, r.start_pose)  # the evaluator's start: reset, pose, mj_forward
+        out.append(Recorded(d.qpos.copy(), d.qacc_warmstart.copy(), r.trace["wheel_ctrl"],
+                            r.trace))
+    return out
+
+
+def _replay_one(r: mj_rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjData,
+                work: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    state, control, warmstart = work
+    return r.rollout(model, data, state, control, initial_warmstart=warmstart)
+
+
+def replay(model: mujoco.MjModel, episodes: list[Recorded], substeps: int, threads: int = 1
+           ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
+    """Wall time of replaying every episode open loop in C (`mujoco.rollout`, one call per
+    episode: episodes differ in length) on `threads` threads, and the (state, sensordata)
+    of each. `model` is `sensing_model(spec)`: the same physics and casts as the evaluator."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(rec.state(model)[None], np.repeat(rec.ctrl, substeps, axis=0)[None],
+             rec.warmstart[None]) for rec in episodes]  # prepared outside the timing
+    parts = [jobs[k::threads] for k in range(threads)]
+
+    def work(part: list) -> tuple[float, list]:
+        d = mujoco.MjData(model)
+        with mj_rollout.Rollout(nthread=0) as r:
+            if part:  # warm-up
+                _replay_one(r, model, d, (part[0][0], part[0][1][:, :2], part[0][2]))
+            t0 = time.perf_counter()
+            res = [_replay_one(r, model, d, job) for job in part]
+            return time.perf_counter() - t0, res
+
+    if threads == 1:
+        wall, res = work(jobs)
+        return wall, res
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(threads) as pool:  # rollout releases the GIL while in C
+        outs = list(pool.map(work, parts))
+    wall = time.perf_counter() - t0
+    res = [None] * len(episodes)
+    for k, (_, part_res) in enumerate(outs):
+        res[k::threads] = part_res
+    return wall, res
+
+
+def replay_poses(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
+    """(n, 3) robot poses (x, y, yaw as `Episode.pose`) of rollout states (n, nstate)."""
+    from .episode import ROBOT
+
+    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ROBOT)
+    a = 1 + int(model.jnt_qposadr[model.body_jntadr[root]])  # state = [time, qpos, ...]
+    return np.array([(float(q[a]), float(q[a + 1]), 2.0 * math.atan2(q[a + 6], q[a + 3]))
+                     for q in states])
 
 
 def composer_rate(task_overrides: list[str], genomes: list[Genome], seed: int,
@@ -224,19 +313,28 @@ def main(argv: list[str]) -> int:
     overrides = [f"steps={o['steps']}"]
     spec = load_spec("obstacle", overrides)
     workers, seed, reps = o["workers"], o["seed"], o["reps"]
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores; python {platform.python_version()}, "
+    cpu = cpu_model()
+    print(f"machine: {cpu}, {os.cpu_count()} cores; python {platform.python_version()}, "
           f"mujoco {mujoco.__version__}, numpy {np.__version__}; load average "
           f"{os.getloadavg()[0]:.2f}")
     probe = free_parallelism(workers) if workers > 1 else 1.0
     print(f"free parallelism now: {probe:.2f} of {workers} cores (the same loop in {workers} "
           "processes at once against one; < the core count means a neighbour is busy)")
-    print(f"world: obstacle, population {o['population']}, steps {o['steps']}, seed {seed}, "
-          f"{spec.substeps} physics steps per control step, {reps} repetition(s), "
-          f"{workers} workers")
-    pop = bench_population(spec, o["population"], seed)
+    pop, made_by = bench_population(o["population"])
+    print(f"world: obstacle (defaults), population {len(pop)} from {POPULATION.name} ({made_by}), "
+          f"steps {o['steps']}, seed {seed}, {spec.substeps} physics steps per control step, "
+          f"{reps} repetition(s), {workers} workers")
     local = LocalEvaluator(spec)
     pool = PoolEvaluator(spec, workers) if workers > 1 else None
     model = local.engine.model
+    # the same work in C: the evaluator's own wheel commands of these episodes, replayed open
+    # loop with the same rangefinder casts per control step
+    recorded = record_controls(spec, model, pop, seed)
+    sensing = sensing_model(spec)
+    _, replayed = replay(sensing, recorded, spec.substeps, 1)
+    same_work = all(np.array_equal(replay_poses(sensing, st[0, spec.substeps - 1::spec.substeps]),
+                                   rec.trace["pose"][1:])
+                    for rec, (st, _) in zip(recorded, replayed, strict=True))
     # warm-up: start the pool workers (model compiled once in each) and touch every path
     local.run(pop[:2], seed)
     if pool is not None:
@@ -250,16 +348,17 @@ def main(argv: list[str]) -> int:
         r1, res1, _ = evaluator_rate(local, pop, seed)
         rates["eval1"].append(r1)
         control_steps = sum(r.steps for r in res1)
-        physics = control_steps * spec.substeps
         if ref is None:
             ref = [r.fitness for r in res1]
         identical &= [r.fitness for r in res1] == ref
+        wall, _ = replay(sensing, recorded, spec.substeps, 1)
+        rates["limit1"].append(control_steps / wall)
         if pool is not None:
             rn, resn, _ = evaluator_rate(pool, pop, seed)
             rates["evalN"].append(rn)
             identical &= [r.fitness for r in resn] == ref
-        rates["limit1"].append(limit_rate(spec, model, physics, len(pop), 1, seed))
-        rates["limitN"].append(limit_rate(spec, model, physics, len(pop), workers, seed))
+            wall, _ = replay(sensing, recorded, spec.substeps, workers)
+            rates["limitN"].append(control_steps / wall)
         rates["composer"].append(composer_rate(overrides, pop, seed, o["composer_steps"]))
         s1, sb, same = starts_rates(spec, model, pop[-1], start_seeds)
         rates["starts1"].append(s1)
@@ -267,8 +366,10 @@ def main(argv: list[str]) -> int:
         identical &= same
     med = {k: statistics.median(v) if v else float("nan") for k, v in rates.items()}
     if pool is None:
-        med["evalN"] = med["eval1"]
+        med["evalN"], med["limitN"] = med["eval1"], med["limit1"]
     lengths = sorted(r.steps for r in res1)
+    moving = np.concatenate([rec.ctrl for rec in recorded])
+    still = float(np.mean(np.all(moving == 0.0, axis=1)))
     mem_local = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     mem_workers = [s["maxrss_kb"] / 1024 for s in pool.stats()] if pool is not None else []
     local.close()
@@ -277,10 +378,13 @@ def main(argv: list[str]) -> int:
 
     print(f"episodes: {control_steps} control steps in all, lengths min {lengths[0]} median "
           f"{lengths[len(lengths) // 2]} max {lengths[-1]}, {sum(r.collided for r in res1)} "
-          f"of {len(lengths)} ended at a collision")
-    print(f"{'':30s}{'control steps/s':>16s}{'us/step':>10s}")
-    rows = [("limit, mujoco.rollout, 1 thread", "limit1"),
-            (f"limit, mujoco.rollout, {workers} thr", "limitN"),
+          f"of {len(lengths)} ended at a collision; both wheels at 0 in {still:.0%} of the "
+          "control steps")
+    print(f"same work: the open-loop C replay of the evaluator's wheel commands (mujoco.rollout,"
+          f" rangefinders once per control step) reproduces its poses bit for bit: {same_work}")
+    print(f"{'':34s}{'control steps/s':>16s}{'us/step':>10s}")
+    rows = [("limit: same work in C, 1 thread", "limit1"),
+            (f"limit: same work in C, {workers} thr", "limitN"),
             ("composer Environment loop", "composer"),
             ("evaluator, 1 worker", "eval1"),
             (f"evaluator, {workers} workers", "evalN"),
@@ -288,20 +392,20 @@ def main(argv: list[str]) -> int:
             ("8 starts, run_starts (traced)", "startsB")]
     for label, k in rows:
         per = 1e6 * workers / med[k] if k in ("limitN", "evalN") else 1e6 / med[k]
-        print(f"{label:30s}{med[k]:16.0f}{per:10.1f}" + ("  (per core)" if k in ("limitN",
+        print(f"{label:34s}{med[k]:16.0f}{per:10.1f}" + ("  (per core)" if k in ("limitN",
                                                                               "evalN") else ""))
     print(f"results identical across repetitions, worker counts and start batching: "
           f"{identical}")
     print(f"many starts: run_starts {med['startsB'] / med['starts1']:.2f}x one rollout after "
           "another")
     per_core = med["eval1"] / med["limit1"]
-    print(f"evaluator/limit per core: 1 worker / 1 thread {per_core:.2f}, {workers} workers / "
-          f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.75)")
+    print(f"evaluator/limit (share of the same-work C floor): 1 worker / 1 thread {per_core:.2f},"
+          f" {workers} workers / {workers} threads {med['evalN'] / med['limitN']:.2f} "
+          "(target >= 0.85)")
     scaling = med["evalN"] / med["eval1"]
     probe_end = free_parallelism(workers) if workers > 1 else 1.0
     print(f"scaling on {workers} workers: {scaling:.2f}x (target >= 1.8x); limit scales "
-          f"{med['limitN'] / med['limit1']:.2f}x; free parallelism {probe:.2f} before, "
-          f"{probe_end:.2f} after")
+          f"{med['limitN'] / med['limit1']:.2f}x")
     vs_composer = med["eval1"] / med["composer"]
     print(f"evaluator/composer: {vs_composer:.1f}x (target >= 5x)")
     print(f"peak memory: this process {mem_local:.0f} MiB; per worker "
@@ -317,6 +421,8 @@ def main(argv: list[str]) -> int:
         wall, where = paper_run(workers)
         print(f"paper-scale obstacle run measured: {wall / 60:.1f} min on {workers} workers "
               f"({where})")
+    print(f"cpu: {cpu}; free parallelism {probe:.2f} before, {probe_end:.2f} after (of "
+          f"{workers}); load average {os.getloadavg()[0]:.2f}")
     print(f"ratios: evaluator/limit={per_core:.2f} scaling={scaling:.2f} "
           f"vs_composer={vs_composer:.1f}")
     return 0
