@@ -182,11 +182,13 @@ def _replay_one(r: mj_rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjDat
     return r.rollout(model, data, state, control, initial_warmstart=warmstart)
 
 
-def replay(model: mujoco.MjModel, episodes: list[Recorded], substeps: int, threads: int = 1
-           ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
+def replay(model: mujoco.MjModel, episodes: list[Recorded], substeps: int, threads: int = 1,
+           clock=time.perf_counter) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
     """Wall time of replaying every episode open loop in C (`mujoco.rollout`, one call per
     episode: episodes differ in length) on `threads` threads, and the (state, sensordata)
-    of each. `model` is `sensing_model(spec)`: the same physics and casts as the evaluator."""
+    of each. `model` is `sensing_model(spec)`: the same physics and casts as the evaluator.
+    `clock` times it (`time.thread_time` on 1 thread: CPU time, which a neighbour's load
+    disturbs less than the wall clock)."""
     from concurrent.futures import ThreadPoolExecutor
 
     jobs = [(rec.state(model)[None], np.repeat(rec.ctrl, substeps, axis=0)[None],
@@ -198,9 +200,9 @@ def replay(model: mujoco.MjModel, episodes: list[Recorded], substeps: int, threa
         with mj_rollout.Rollout(nthread=0) as r:
             if part:  # warm-up
                 _replay_one(r, model, d, (part[0][0], part[0][1][:, :2], part[0][2]))
-            t0 = time.perf_counter()
+            t0 = clock()
             res = [_replay_one(r, model, d, job) for job in part]
-            return time.perf_counter() - t0, res
+            return clock() - t0, res
 
     if threads == 1:
         wall, res = work(jobs)

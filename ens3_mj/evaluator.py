@@ -166,7 +166,7 @@ class _Slot:
 
     __slots__ = ("data", "rays", "sites", "xmat", "lamps", "ctrl", "qpos", "warning", "mocap",
                  "job", "wb", "x", "a", "n1", "nn", "collided", "failed", "start_pose", "rec",
-                 "deadline")
+                 "deadline", "cmv", "qmv", "wmv", "fail_at")
 
     def __init__(self, engine: Lockstep) -> None:
         m, ep = engine.model, engine.episode
@@ -176,6 +176,10 @@ class _Slot:
         self.ctrl = d.ctrl
         self.qpos = d.qpos
         self.warning = d.warning.number  # a live view, as dm_control's Physics keeps it
+        # the same memory as memoryviews: a scalar read or write costs a third of numpy's
+        self.cmv, self.qmv, self.wmv = (memoryview(d.ctrl), memoryview(d.qpos),
+                                        memoryview(self.warning))
+        self.fail_at = -1  # the step count a failure found early is reported at
         self.mocap = d.mocap_pos[ep.lamp_mocap] if ep.lamp_mocap >= 0 else None
         self.job: _Job | None = None
         self.wb = np.zeros((0, 0))
@@ -211,6 +215,7 @@ class Lockstep:
         self.free: list[int] = []
         self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
         self._motor: dict[int, np.ndarray | None] = {}  # seed -> motion-noise draws
+        self._motor_gain: dict[int, np.ndarray | None] = {}  # seed -> (steps, 3) wheel gains
         self._latency = ep.latency  # network inputs are this many control steps old
         self._seeds: dict[int, int] = {}  # seed -> active slots running it
         self._width = 1  # widest network (non-input neurons) among the active slots
@@ -222,6 +227,9 @@ class Lockstep:
         self._grid = SafeGrid(spec, self.model, self._robot_root())
         # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
         self._floor_first = not ep._obstacle[0]
+        # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
+        # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
+        self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
         self._resize(0, 2)
         self.free.append(self._new_slot())
 
@@ -288,13 +296,18 @@ class Lockstep:
                 for k in [k for k in self._tables if k not in in_use]:
                     del self._tables[k]
                     self._motor.pop(k, None)
+                    self._motor_gain.pop(k, None)
             draws = self.episode.draws(episode_seed(seed))
             lv = self.episode.levels
             tables = self.episode.prox_tables(draws)  # the IR model's per-step gain, offset
             gain, offset = tables if tables is not None else (None, None)
             lgain = light_noise(draws.light_noise, lv) if draws.light_noise is not None else None
             self._tables[seed] = (draws.start_pose, gain, offset, lgain)
-            self._motor[seed] = draws.motor_noise
+            self._motor[seed] = mn = draws.motor_noise
+            # motor_commands' gains gL, gR, gw of every step, computed once (same expressions)
+            lvl = self.episode.motor_level
+            self._motor_gain[seed] = None if mn is None else np.stack(
+                (1.0 + lvl * mn[:, 0], 1.0 + lvl * mn[:, 1], 1.0 + 0.5 * lvl * mn[:, 2]), axis=1)
         return self._tables[seed]
 
     # -- feeding -------------------------------------------------------------------------
@@ -372,6 +385,7 @@ class Lockstep:
         self._fitness[i] = 0.0
         self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
         s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
+        s.fail_at = -1
         s.deadline = self._clock + self.spec.steps
         self._deadline.setdefault(s.deadline, []).append(i)
         s.rec = None
@@ -425,6 +439,8 @@ class Lockstep:
             tl = self._t.tolist()
             for i in act:
                 slots[i].mocap[:] = self._lamp_table[tl[i]]
+        if self._lagged:
+            return self._step_lagged(act, motors, speeds)
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         obstacle = ep._obstacle
@@ -527,6 +543,159 @@ class Lockstep:
         self._update_width()
         return done
 
+    def _step_lagged(self, act: list[int], motors: np.ndarray, speeds: list
+                     ) -> list[tuple[Hashable, RolloutResult]]:
+        """The physics and sensing of one control step in two MuJoCo calls per robot.
+
+        The split order of `step` ends a control step with a sensing `mj_step1` at the new
+        pose, so that the next network can read it. When the network acts on readings at
+        least one step old, the sensing can wait for the next control step's first physics
+        step: `mj_step` with sensors on (its `mj_step1` at p(t) casts the rays there) and then
+        the remaining substeps with sensors off. The C calls, their order and the state they
+        see are the same as the split order's; only the Python in between moved (ctrl does
+        not enter `mj_step1`), so every number is the same (tests/test_evaluator.py against
+        the composer task). The readings of p(t) therefore come out of step t, and an episode
+        that ends gets the final sensing `mj_step1` of the split order.
+        """
+        m, ep, slots = self.model, self.episode, self.slots
+        step, step1 = mujoco.mj_step, mujoco.mj_step1
+        more = ep.substeps - 1
+        xa = ep.qpos_adr
+        obstacle = ep._obstacle
+        floor_first = self._floor_first
+        grid = self._grid
+        cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
+        term = self.spec.terminate_on_collision
+        t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
+        tl = t.tolist()
+        ended: list[int] = []
+        opt = m.opt
+        flags = opt.disableflags
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in act:
+                s = slots[i]
+                c = s.cmv
+                c[0], c[1] = speeds[i]
+                try:
+                    step(m, s.data, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                    ended.append(i)
+                    continue
+                w = s.wmv
+                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
+                    s.failed, s.fail_at = True, tl[i]
+                    ended.append(i)
+                elif w[5]:
+                    s.failed = True
+                    ended.append(i)
+        finally:
+            opt.disableflags = flags
+        for i in act:
+            s = slots[i]
+            if s.failed:
+                continue
+            d = s.data
+            q = s.qmv
+            try:
+                # the contacts checked below are found at the start of the last substep:
+                # note where the robot is then
+                if more > 1:
+                    step(m, d, more - 1)
+                x, y = q[xa], q[xa + 1]
+                step(m, d, 1)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                ended.append(i)
+                continue
+            w = s.wmv
+            if w[3] or w[4] or w[5]:
+                s.failed = True
+                ended.append(i)
+                continue
+            if s.collided:
+                continue
+            u = (x - gx0) * ginv  # SafeGrid.safe, inline
+            v = (y - gx0) * ginv
+            if 0.0 <= u < gn and 0.0 <= v < gn and cells[int(u) * gn + int(v)] == 1:
+                continue
+            if not d.ncon:
+                continue
+            con = d.contact
+            # a floor contact has the floor (a plane, the lowest geom type) as geom1
+            if floor_first and not any(con.geom1.tolist()):
+                continue
+            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+            if s.collided and term:
+                ended.append(i)
+        # the readings of p(t), from the casts of this step's first mj_step1
+        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        if len(self._seeds) == 1:
+            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
+            if gain is not None:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
+            else:
+                self._prox = ep.ir.readings(self._rays)
+        else:
+            self._prox = self._prox_mixed(act, t)
+        rows = np.arange(len(self.slots))
+        self._hprox[rows, t % (self._latency + 1)] = self._prox
+        self._t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        reward = step_reward(False, ep.weights, motors, self._light)
+        self._fitness += reward
+        if self._tracing:
+            for i in act:
+                s = slots[i]
+                if s.rec is not None:
+                    if tl[i]:  # p(0)'s readings came with the reset
+                        s.rec["proximity"].append(self._prox[i].copy())
+                    self._record(s, i, motors[i], reward[i], prox=False)
+        if not ended:
+            return []
+        # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
+        finish = sorted(set(ended))
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in finish:
+                s = slots[i]
+                if s.failed or s.job is None:
+                    continue
+                try:
+                    step1(m, s.data)
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                    continue
+                w = s.wmv
+                if w[3] or w[4] or w[5]:
+                    s.failed = True
+                elif s.rec is not None:
+                    tn = int(self._t[i])
+                    _, gain, offset, _ = self._tables[s.job.seed]
+                    r = s.rays[None]
+                    last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                            else ep.ir.readings(r))
+                    s.rec["proximity"].append(last[0])
+        finally:
+            opt.disableflags = flags
+        done: list[tuple[Hashable, RolloutResult]] = []
+        for i in finish:
+            s = slots[i]
+            if s.job is None:
+                continue
+            done.append((s.job.key, self._result(s, i)))
+            self._release(s, i)
+            self.free.append(i)
+        gone = set(finish)
+        self.active = [i for i in act if i not in gone]
+        self._update_width()
+        return done
+
     def _release(self, s: _Slot, i: int) -> None:
         """Free slot `i` (`s`) of a finished episode."""
         seed = s.job.seed
@@ -558,6 +727,16 @@ class Lockstep:
 
     def _motion_noise(self, act: list[int], speed: np.ndarray) -> np.ndarray:
         """The commanded speeds (rows, 2) with each slot's motion noise of its step t."""
+        if len(self._seeds) == 1:  # one seed: its gains of every slot's step t in one take
+            gains = self._motor_gain[next(iter(self._seeds))]
+            if gains is None:
+                return speed
+            g = gains[np.minimum(self._t, len(gains) - 1)]  # (idle slots: t = 0)
+            vl = g[:, 0] * speed[:, 0]  # motor_commands, term by term
+            vr = g[:, 1] * speed[:, 1]
+            mean = (vl + vr) * 0.5
+            half = g[:, 2] * ((vr - vl) * 0.5)
+            return np.stack((mean - half, mean + half), axis=-1)
         tables = [self._motor.get(self.slots[i].job.seed) for i in act]
         if all(tb is None for tb in tables):
             return speed
@@ -568,10 +747,10 @@ class Lockstep:
                 noise[i] = tb[tl[i]]
         return motor_commands(speed, noise, self.episode.motor_level)
 
-    def _prox_mixed(self, act: list[int]) -> np.ndarray:
+    def _prox_mixed(self, act: list[int], t: np.ndarray | None = None) -> np.ndarray:
         readings = self.episode.ir.readings
         out = readings(self._rays)
-        tl = self._t.tolist()
+        tl = (self._t if t is None else t).tolist()
         for i in act:
             _, gain, offset, _ = self._tables[self.slots[i].job.seed]
             if gain is not None:
@@ -596,10 +775,12 @@ class Lockstep:
         self._light[act] = self.episode.sensors.light_batch([s.data for s in sub], sites, xmat,
                                                             lamps, gain)
 
-    def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float) -> None:
+    def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float,
+                prox: bool = True) -> None:
         ep, d, rec = self.episode, s.data, s.rec
         rec["pose"].append(ep.pose(d))
-        rec["proximity"].append(self._prox[i].copy())
+        if prox:
+            rec["proximity"].append(self._prox[i].copy())
         rec["light"].append(self._light[i].copy())
         rec["motors"].append(motors.copy())
         rec["reward"].append(reward)
@@ -608,7 +789,7 @@ class Lockstep:
         rec["wheel_ctrl"].append(self._cmd[i].copy())
 
     def _result(self, s: _Slot, i: int) -> RolloutResult:
-        steps = int(self._t[i])
+        steps = int(self._t[i]) if s.fail_at < 0 else s.fail_at
         if s.failed:
             return RolloutResult(worst_fitness(self.spec), steps, s.collided, True, s.start_pose)
         res = RolloutResult(float(self._fitness[i]), steps, s.collided, False, s.start_pose)
