@@ -7,11 +7,12 @@ repetitions, so a neighbour's load hits all of them alike):
   population    ens3_mj/_bench/population.json: genomes from the generations of a real
                 evolution run in the current world (the file's `made_by` gives the command)
   limit         the same work in C: the wheel commands the evaluator sent in these very
-                episodes, replayed open loop with `mujoco.rollout` from the same start states,
-                on a copy of the model whose sensors are computed once per control period
-                (`sensing_model`: the same 40 rangefinder casts at the same poses); the replay
-                reproduces the evaluator's poses bit for bit (checked every run). On 1 thread
-                and on `workers` threads
+                episodes, replayed open loop with `mujoco.rollout` from the same start states:
+                the mean of a physics-only replay and one that casts the 40 rangefinders in
+                every physics step (`sensing_model`), i.e. 2 physics steps and one set of
+                casts per control step, the evaluator's C work; the replay reproduces the
+                evaluator's poses bit for bit (checked every run). On 1 thread and on
+                `workers` threads
   composer      the `ens3_mj.load("obstacle")` Environment loop with the same networks
   evaluator     `LocalEvaluator` (1 worker, in process) and `PoolEvaluator` (`workers`)
   many starts   one genome from 8 starts with traces (the analysis and reproduce path):
@@ -31,6 +32,7 @@ model and the free parallelism. The last line is
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -117,27 +119,28 @@ def cpu_model() -> str:
 
 # -- the measurements ------------------------------------------------------------------------
 
-def sensing_model(spec: TaskSpec) -> mujoco.MjModel:
-    """The task's model with sensors on and every sensor computed once per control period.
+def sensing_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of `model` that computes its sensors (the 40 rangefinders and 4 wheel sensors)
+    in every physics step: twice per control step, where the evaluator casts once.
 
-    Each sensor gets a one-sample history and interval (control period, phase -dt/2), so an
-    open-loop `mj_step` loop computes the 40 rangefinders (and the 4 wheel sensors) in the
-    position stage of the first physics step of each control step after the first (time =
-    k x control period, half a physics step clear of the rounding of `d.time`): the same casts
-    at the same poses as the evaluator's sensing `mj_step1`. Physics is unchanged: sensors
-    feed nothing back.
+    The same-work limit is the mean of a physics-only replay and a replay on this copy, i.e.
+    2 physics steps and 1 set of casts per control step: the evaluator's C work. (MuJoCo's
+    sensor `interval` could cast once per control step in one replay, but the history buffer
+    it needs adds about 5 % to every mj_step: work the evaluator does not do.) Sensors feed
+    nothing back, so both replays give the same trajectory.
     """
-    from .tasks import make_task
+    out = copy.copy(model)
+    out.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    return out
 
-    root = make_task(spec).root_entity.mjcf_model
-    ms = mujoco.MjSpec.from_string(root.to_xml_string(), assets=root.get_assets())
-    period, dt = spec.robot.control_period, spec.robot.physics_timestep
-    for sensor in ms.sensors:
-        sensor.nsample = 1
-        sensor.interval = [period, -dt / 2]
-    model = ms.compile()
-    model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-    return model
+
+def limit_time(model: mujoco.MjModel, sensing: mujoco.MjModel, episodes: list[Recorded],
+               substeps: int, threads: int = 1, clock=time.perf_counter) -> float:
+    """Seconds of the same work in C: (physics-only replay + replay casting every physics
+    step) / 2."""
+    t_physics, _ = replay(model, episodes, substeps, threads, clock)
+    t_sensing, _ = replay(sensing, episodes, substeps, threads, clock)
+    return 0.5 * (t_physics + t_sensing)
 
 
 @dataclass
@@ -151,7 +154,7 @@ class Recorded:
     trace: dict[str, np.ndarray]
 
     def state(self, model: mujoco.MjModel) -> np.ndarray:
-        """The start as `model`'s mjSTATE_FULLPHYSICS (its own history buffers, reset)."""
+        """The start as `model`'s mjSTATE_FULLPHYSICS."""
         full = mujoco.mjtState.mjSTATE_FULLPHYSICS
         d = mujoco.MjData(model)
         d.qpos[:] = self.qpos
@@ -186,9 +189,10 @@ def replay(model: mujoco.MjModel, episodes: list[Recorded], substeps: int, threa
            clock=time.perf_counter) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
     """Wall time of replaying every episode open loop in C (`mujoco.rollout`, one call per
     episode: episodes differ in length) on `threads` threads, and the (state, sensordata)
-    of each. `model` is `sensing_model(spec)`: the same physics and casts as the evaluator.
+    of each.
     `clock` times it (`time.thread_time` on 1 thread: CPU time, which a neighbour's load
-    disturbs less than the wall clock)."""
+    disturbs less than the wall clock). `model` is the evaluator's model or its
+    `sensing_model` copy."""
     from concurrent.futures import ThreadPoolExecutor
 
     jobs = [(rec.state(model)[None], np.repeat(rec.ctrl, substeps, axis=0)[None],
@@ -251,10 +255,11 @@ def composer_rate(task_overrides: list[str], genomes: list[Genome], seed: int,
     return steps / wall
 
 
-def evaluator_rate(ev, genomes: list[Genome], seed: int) -> tuple[float, list, float]:
-    t0 = time.perf_counter()
+def evaluator_rate(ev, genomes: list[Genome], seed: int, clock=time.perf_counter
+                   ) -> tuple[float, list, float]:
+    t0 = clock()
     results = ev.run(genomes, seed)
-    wall = time.perf_counter() - t0
+    wall = clock() - t0
     return sum(r.steps for r in results) / wall, results, wall
 
 
@@ -332,7 +337,7 @@ def main(argv: list[str]) -> int:
     # the same work in C: the evaluator's own wheel commands of these episodes, replayed open
     # loop with the same rangefinder casts per control step
     recorded = record_controls(spec, model, pop, seed)
-    sensing = sensing_model(spec)
+    sensing = sensing_model(model)
     _, replayed = replay(sensing, recorded, spec.substeps, 1)
     same_work = all(np.array_equal(replay_poses(sensing, st[0, spec.substeps - 1::spec.substeps]),
                                    rec.trace["pose"][1:])
@@ -347,20 +352,22 @@ def main(argv: list[str]) -> int:
     identical = True
     ref = None
     for _ in range(reps):
-        r1, res1, _ = evaluator_rate(local, pop, seed)
+        # 1 worker and 1 thread in CPU time (this process, this thread): a neighbour's load
+        # disturbs it far less than the wall clock; the pool and threads in wall time
+        r1, res1, _ = evaluator_rate(local, pop, seed, time.process_time)
         rates["eval1"].append(r1)
         control_steps = sum(r.steps for r in res1)
         if ref is None:
             ref = [r.fitness for r in res1]
         identical &= [r.fitness for r in res1] == ref
-        wall, _ = replay(sensing, recorded, spec.substeps, 1)
-        rates["limit1"].append(control_steps / wall)
+        rates["limit1"].append(control_steps / limit_time(model, sensing, recorded,
+                                                          spec.substeps, 1, time.thread_time))
         if pool is not None:
             rn, resn, _ = evaluator_rate(pool, pop, seed)
             rates["evalN"].append(rn)
             identical &= [r.fitness for r in resn] == ref
-            wall, _ = replay(sensing, recorded, spec.substeps, workers)
-            rates["limitN"].append(control_steps / wall)
+            rates["limitN"].append(control_steps / limit_time(model, sensing, recorded,
+                                                              spec.substeps, workers))
         rates["composer"].append(composer_rate(overrides, pop, seed, o["composer_steps"]))
         s1, sb, same = starts_rates(spec, model, pop[-1], start_seeds)
         rates["starts1"].append(s1)
@@ -382,13 +389,14 @@ def main(argv: list[str]) -> int:
           f"{lengths[len(lengths) // 2]} max {lengths[-1]}, {sum(r.collided for r in res1)} "
           f"of {len(lengths)} ended at a collision; both wheels at 0 in {still:.0%} of the "
           "control steps")
-    print(f"same work: the open-loop C replay of the evaluator's wheel commands (mujoco.rollout,"
-          f" rangefinders once per control step) reproduces its poses bit for bit: {same_work}")
+    print(f"same work: the open-loop C replay of the evaluator's wheel commands (mujoco.rollout;"
+          f" limit = 2 physics steps + 1 set of the 40 casts per control step) reproduces its "
+          f"poses bit for bit: {same_work}")
     print(f"{'':34s}{'control steps/s':>16s}{'us/step':>10s}")
-    rows = [("limit: same work in C, 1 thread", "limit1"),
+    rows = [("limit: same work in C, 1 thread*", "limit1"),
             (f"limit: same work in C, {workers} thr", "limitN"),
             ("composer Environment loop", "composer"),
-            ("evaluator, 1 worker", "eval1"),
+            ("evaluator, 1 worker*", "eval1"),
             (f"evaluator, {workers} workers", "evalN"),
             ("8 starts, one by one (traced)", "starts1"),
             ("8 starts, run_starts (traced)", "startsB")]
@@ -396,6 +404,7 @@ def main(argv: list[str]) -> int:
         per = 1e6 * workers / med[k] if k in ("limitN", "evalN") else 1e6 / med[k]
         print(f"{label:34s}{med[k]:16.0f}{per:10.1f}" + ("  (per core)" if k in ("limitN",
                                                                               "evalN") else ""))
+    print("(* CPU time of this process or thread; the others wall-clock time)")
     print(f"results identical across repetitions, worker counts and start batching: "
           f"{identical}")
     print(f"many starts: run_starts {med['startsB'] / med['starts1']:.2f}x one rollout after "

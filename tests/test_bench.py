@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -26,7 +27,7 @@ def test_open_loop_replay_reproduces_the_evaluator():
     assert any(len(r.ctrl) < spec.steps for r in recorded)  # some end at a collision
     moving = np.concatenate([r.ctrl for r in recorded])
     assert np.mean(np.all(moving == 0.0, axis=1)) < 0.5  # not a population standing still
-    sensing = bench.sensing_model(spec)
+    sensing = bench.sensing_model(model)
     _, one = bench.replay(sensing, recorded, spec.substeps, threads=1)
     _, two = bench.replay(sensing, recorded, spec.substeps, threads=2)
     ep = Episode(spec, model)
@@ -39,14 +40,12 @@ def test_open_loop_replay_reproduces_the_evaluator():
         # every control step's pose, bit for bit
         poses = bench.replay_poses(sensing, states[0, n_sub - 1::n_sub])
         assert np.array_equal(poses, rec.trace["pose"][1:])
-        # the casts: once per control step, at the pose the evaluator sensed (p(1)..p(n-1)),
-        # giving its proximity readings through the same noise tables
-        rays = sensordata[0, n_sub::n_sub, 4:44]
-        prox = ep.ir.readings(rays, gain[1:n], offset[1:n])
-        assert np.array_equal(prox, rec.trace["proximity"][1:n])
-        # and not at the physics step in between: it holds the value cast before it
-        held = sensordata[0, n_sub + 1::n_sub, 4:44]
-        assert np.array_equal(held, rays[:len(held)])
+        # the casts of each control step's first physics step are at the pose the evaluator
+        # sensed (p(0)..p(n-1)) and give its proximity readings through the same noise tables
+        rays = sensordata[0, ::n_sub, 4:44]
+        prox = ep.ir.readings(rays, gain[:n], offset[:n])
+        assert np.array_equal(prox, rec.trace["proximity"][:n])
+    assert bench.limit_time(model, sensing, recorded, n_sub, clock=time.thread_time) > 0
 
 
 def test_bench_quick_runs_and_ends_with_the_ratios(tmp_path):
