@@ -221,6 +221,7 @@ class Lockstep:
         self._width = 1  # widest network (non-input neurons) among the active slots
         self._clock = 0  # control steps taken by this engine
         self._deadline: dict[int, list[int]] = {}  # clock -> slots whose episode ends then
+        self._starts: dict[int, int] = {}  # deadline -> active slots with it (same t when one)
         self._tracing = 0  # active slots recording a trace
         self._lamp_table = ([ep.lamp_position(t) for t in range(spec.steps + 1)]
                             if ep.lamp_mocap >= 0 else [])
@@ -388,6 +389,7 @@ class Lockstep:
         s.fail_at = -1
         s.deadline = self._clock + self.spec.steps
         self._deadline.setdefault(s.deadline, []).append(i)
+        self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
         s.rec = None
         if job.trace:
             self._tracing += 1
@@ -568,6 +570,7 @@ class Lockstep:
         term = self.spec.terminate_on_collision
         t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
         tl = t.tolist()
+        tc = self._common_t()
         ended: list[int] = []
         opt = m.opt
         flags = opt.disableflags
@@ -635,14 +638,18 @@ class Lockstep:
         np.concatenate(self._ray_views, out=self._rays.reshape(-1))
         if len(self._seeds) == 1:
             _, gain, offset, _ = self._tables[next(iter(self._seeds))]
-            if gain is not None:
-                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
-            else:
+            if gain is None:
                 self._prox = ep.ir.readings(self._rays)
+            elif tc is not None:  # one row of gains for all (broadcast: the same products)
+                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
+            else:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
         else:
             self._prox = self._prox_mixed(act, t)
-        rows = np.arange(len(self.slots))
-        self._hprox[rows, t % (self._latency + 1)] = self._prox
+        if tc is not None:
+            self._hprox[:, tc % (self._latency + 1)] = self._prox
+        else:
+            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
         self._t += self._on  # idle slots stay at t = 0
         self._clock += 1
         ended += self._deadline.pop(self._clock, ())
@@ -704,6 +711,9 @@ class Lockstep:
             self._seeds[seed] = n
         else:
             del self._seeds[seed]
+        left = self._starts.pop(s.deadline) - 1
+        if left:
+            self._starts[s.deadline] = left
         ends = self._deadline.get(s.deadline)
         if ends is not None and i in ends:
             ends.remove(i)
@@ -717,10 +727,22 @@ class Lockstep:
         """Widest network among the active slots: tanh runs over that many columns only."""
         self._width = max((self.slots[i].nn for i in self.active), default=1)
 
+    def _common_t(self) -> int | None:
+        """The step t of every active slot when they all started together (a generation's
+        batch does), else None: per-step tables are then one row for all, and the batch code
+        indexes with a scalar (the same numbers: idle rows are never read)."""
+        if len(self._starts) != 1:
+            return None
+        return self._clock - (next(iter(self._starts)) - self.spec.steps)
+
     def _observed(self) -> tuple[np.ndarray, np.ndarray]:
         """(rows, 8) proximity and light readings the networks act on: `latency` steps old."""
         if not self._latency:
             return self._prox, self._light
+        tc = self._common_t()
+        if tc is not None:
+            k = (tc - self._latency) % (self._latency + 1)
+            return self._hprox[:, k], self._hlight[:, k]
         rows = np.arange(len(self.slots))
         k = (self._t - self._latency) % (self._latency + 1)
         return self._hprox[rows, k], self._hlight[rows, k]
@@ -731,11 +753,13 @@ class Lockstep:
             gains = self._motor_gain[next(iter(self._seeds))]
             if gains is None:
                 return speed
-            g = gains[np.minimum(self._t, len(gains) - 1)]  # (idle slots: t = 0)
-            vl = g[:, 0] * speed[:, 0]  # motor_commands, term by term
-            vr = g[:, 1] * speed[:, 1]
+            tc = self._common_t()
+            g = (gains[tc] if tc is not None
+                 else gains[np.minimum(self._t, len(gains) - 1)].T)  # (idle slots: t = 0)
+            vl = g[0] * speed[:, 0]  # motor_commands, term by term
+            vr = g[1] * speed[:, 1]
             mean = (vl + vr) * 0.5
-            half = g[:, 2] * ((vr - vl) * 0.5)
+            half = g[2] * ((vr - vl) * 0.5)
             return np.stack((mean - half, mean + half), axis=-1)
         tables = [self._motor.get(self.slots[i].job.seed) for i in act]
         if all(tb is None for tb in tables):
