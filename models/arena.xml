@@ -5,10 +5,11 @@
   <!-- timestep is set from the task's robot.physics_timestep; implicitfast for velocity servos -->
   <option timestep="0.02" integrator="implicitfast" cone="pyramidal">
     <!-- sensors are evaluated once per control step by ens3_mj.sensors, not every mj_step;
-         island and midphase off: one small robot gains nothing from constraint islands or the
-         BVH midphase, and without them mj_step costs 7-8 % less with the same trajectories
-         bit for bit (BENCHMARKS.md, issue 13) -->
-    <flag sensor="disable" island="disable" midphase="disable"/>
+         island off: one small robot gains nothing from constraint islands, and the same
+         trajectories bit for bit cost less (BENCHMARKS.md, issue 13). The midphase stays on:
+         without it a floor-chassis contact of -0.8 mm appears under a robot standing level
+         (the chassis clears the floor by 3 mm) and the trajectory changes -->
+    <flag sensor="disable" island="disable"/>
   </option>
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
