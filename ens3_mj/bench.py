@@ -246,12 +246,12 @@ def composer_rate(task_overrides: list[str], genomes: list[Genome], seed: int,
         net = Network(g)
         net.reset()
         ts = env.reset()
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time, as the 1-worker evaluator it is compared with
         while not ts.last() and steps < budget:
             ts = env.step(net.step(network_inputs(spec, ts.observation["proximity"],
                                                   ts.observation["light"])))
             steps += 1
-        wall += time.perf_counter() - t0
+        wall += time.process_time() - t0
     return steps / wall
 
 
@@ -395,7 +395,7 @@ def main(argv: list[str]) -> int:
     print(f"{'':34s}{'control steps/s':>16s}{'us/step':>10s}")
     rows = [("limit: same work in C, 1 thread*", "limit1"),
             (f"limit: same work in C, {workers} thr", "limitN"),
-            ("composer Environment loop", "composer"),
+            ("composer Environment loop*", "composer"),
             ("evaluator, 1 worker*", "eval1"),
             (f"evaluator, {workers} workers", "evalN"),
             ("8 starts, one by one (traced)", "starts1"),
