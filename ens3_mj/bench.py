@@ -347,21 +347,27 @@ def main(argv: list[str]) -> int:
     if pool is not None:
         pool.run(pop[: 2 * workers], seed)
     rates: dict[str, list[float]] = {k: [] for k in ("limit1", "limitN", "composer", "eval1",
-                                                     "evalN", "starts1", "startsB")}
+                                                     "evalN", "starts1", "startsB",
+                                                     "eval1_wall", "limit1_wall")}
     start_seeds = [seed + 100 + k for k in range(8)]
     identical = True
     ref = None
     for _ in range(reps):
         # 1 worker and 1 thread in CPU time (this process, this thread): a neighbour's load
-        # disturbs it far less than the wall clock; the pool and threads in wall time
+        # disturbs it far less than the wall clock; the pool and threads in wall time, and
+        # the scaling from wall times only
+        w0 = time.perf_counter()
         r1, res1, _ = evaluator_rate(local, pop, seed, time.process_time)
         rates["eval1"].append(r1)
+        rates["eval1_wall"].append(sum(r.steps for r in res1) / (time.perf_counter() - w0))
         control_steps = sum(r.steps for r in res1)
         if ref is None:
             ref = [r.fitness for r in res1]
         identical &= [r.fitness for r in res1] == ref
         rates["limit1"].append(control_steps / limit_time(model, sensing, recorded,
                                                           spec.substeps, 1, time.thread_time))
+        rates["limit1_wall"].append(control_steps / limit_time(model, sensing, recorded,
+                                                               spec.substeps, 1))
         if pool is not None:
             rn, resn, _ = evaluator_rate(pool, pop, seed)
             rates["evalN"].append(rn)
@@ -375,7 +381,7 @@ def main(argv: list[str]) -> int:
         identical &= same
     med = {k: statistics.median(v) if v else float("nan") for k, v in rates.items()}
     if pool is None:
-        med["evalN"], med["limitN"] = med["eval1"], med["limit1"]
+        med["evalN"], med["limitN"] = med["eval1_wall"], med["limit1_wall"]
     lengths = sorted(r.steps for r in res1)
     moving = np.concatenate([rec.ctrl for rec in recorded])
     still = float(np.mean(np.all(moving == 0.0, axis=1)))
@@ -410,13 +416,14 @@ def main(argv: list[str]) -> int:
     print(f"many starts: run_starts {med['startsB'] / med['starts1']:.2f}x one rollout after "
           "another")
     per_core = med["eval1"] / med["limit1"]
-    print(f"evaluator/limit (share of the same-work C floor): 1 worker / 1 thread {per_core:.2f},"
-          f" {workers} workers / {workers} threads {med['evalN'] / med['limitN']:.2f} "
-          "(target >= 0.85)")
-    scaling = med["evalN"] / med["eval1"]
+    print(f"evaluator/limit (share of the same-work C floor): 1 worker / 1 thread {per_core:.2f}"
+          f" (CPU time; wall {med['eval1_wall'] / med['limit1_wall']:.2f}), {workers} workers / "
+          f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.85)")
+    scaling = med["evalN"] / med["eval1_wall"]
     probe_end = free_parallelism(workers) if workers > 1 else 1.0
-    print(f"scaling on {workers} workers: {scaling:.2f}x (target >= 1.8x); limit scales "
-          f"{med['limitN'] / med['limit1']:.2f}x")
+    print(f"scaling on {workers} workers (wall clock): {scaling:.2f}x (target >= 1.8x); limit "
+          f"scales {med['limitN'] / med['limit1_wall']:.2f}x; 1 worker in wall time "
+          f"{med['eval1_wall']:.0f} control steps/s")
     vs_composer = med["eval1"] / med["composer"]
     print(f"evaluator/composer: {vs_composer:.1f}x (target >= 5x)")
     print(f"peak memory: this process {mem_local:.0f} MiB; per worker "
