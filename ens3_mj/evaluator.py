@@ -591,7 +591,7 @@ class Lockstep:
                 if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
                     s.failed, s.fail_at = True, tl[i]
                     ended.append(i)
-                elif w[5]:
+                elif w[5] or s.failed:  # (failed before the physics: it ends after this step)
                     s.failed = True
                     ended.append(i)
         finally:

@@ -20,12 +20,14 @@ def test_wheel_carries_models_and_tasks(tmp_path):
     assert (site / "ens3_mj/references/wall_follower.json").is_file()
     assert (site / "ens3_mj/_data/tasks/_study.yaml").is_file()
     assert (site / "ens3_mj/_data/data/khepera2_ir_measured.json").is_file()
+    assert (site / "ens3_mj/_bench/population.json").is_file()  # the bench's population
     prefix = str(site)
     code = ("import ens3_mj, ens3_mj.paths as p; "
             f"assert str(p.model_path()).startswith({prefix!r}); "
             "from ens3_mj.irdata import measured_curves; assert len(measured_curves()) == 3; "
             "env = ens3_mj.load('obstacle', seed=0); print(sorted(env.reset().observation)); "
             "from ens3_mj.analysis import reference; "
+            "from ens3_mj.bench import bench_population; assert len(bench_population()[0]) == 50; "
             "print(reference('braitenberg_explorer').n_hidden)")
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, env={"PYTHONPATH": str(site), "MUJOCO_GL": "disable",
