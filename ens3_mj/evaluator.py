@@ -11,7 +11,9 @@ bit for bit, whatever the batch holds (tests/test_evaluator.py checks it step by
 Per control step and episode, the C work is `mj_step2` + `mj_step(substeps - 1)` + `mj_step1`
 (with sensors enabled, so the rangefinders are cast at the new pose). That equals
 `mj_step(substeps)` + `mj_kinematics` + `mj_sensorPos` of `Episode.step` exactly (`mj_step`
-is `mj_step1` + `mj_step2`), without computing the kinematics twice.
+is `mj_step1` + `mj_step2`), without computing the kinematics twice. When the network acts on
+readings at least one step old (`robot.latency_steps` >= 1, the default) and no light is
+sensed, the same C calls run in two calls per robot instead of three (`_step_lagged`).
 
 `make_evaluator(spec, workers, kind)` gives an object with `evaluate(genomes, seed)` (and
 `run`, the same with steps and collision per genome): `LocalEvaluator` (this process, one
@@ -572,6 +574,7 @@ class Lockstep:
         tl = t.tolist()
         tc = self._common_t()
         ended: list[int] = []
+        skip: set[int] = set()  # no more physics this step (the split order had ended them)
         opt = m.opt
         flags = opt.disableflags
         opt.disableflags = flags & ~_SENSOR_FLAG
@@ -586,20 +589,22 @@ class Lockstep:
                     log.warning("MuJoCo error in a rollout: %s", exc)
                     s.failed = True
                     ended.append(i)
+                    skip.add(i)
                     continue
                 w = s.wmv
                 if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
                     s.failed, s.fail_at = True, tl[i]
                     ended.append(i)
-                elif w[5] or s.failed:  # (failed before the physics: it ends after this step)
-                    s.failed = True
+                    skip.add(i)
+                elif w[5] or s.failed:  # it ends after this step; like the split order, its
+                    s.failed = True  # physics and collision test go on until then
                     ended.append(i)
         finally:
             opt.disableflags = flags
         for i in act:
-            s = slots[i]
-            if s.failed:
+            if skip and i in skip:
                 continue
+            s = slots[i]
             d = s.data
             q = s.qmv
             try:
@@ -615,10 +620,9 @@ class Lockstep:
                 ended.append(i)
                 continue
             w = s.wmv
-            if w[3] or w[4] or w[5]:
+            if (w[3] or w[4] or w[5]) and not s.failed:
                 s.failed = True
                 ended.append(i)
-                continue
             if s.collided:
                 continue
             u = (x - gx0) * ginv  # SafeGrid.safe, inline

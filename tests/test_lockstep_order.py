@@ -1,0 +1,63 @@
+"""Lockstep's lagged order (two MuJoCo calls per robot, used with a latency >= 1 and no light)
+against its split order (three calls): the same numbers, traces and failures, bit for bit.
+
+tests/test_evaluator.py checks both orders against the composer task; this file pins the two
+orders to each other where the composer cannot go: failing rollouts, mixed seeds fed
+incrementally, and the bench's population of evolved networks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ens3_mj import bench
+from ens3_mj.config import load_spec
+from ens3_mj.ens3.genome import Genome
+from ens3_mj.evaluator import Lockstep
+
+OUTPUTS = ["motor_left", "motor_right"]
+
+
+def _pair(spec) -> tuple[Lockstep, Lockstep]:
+    lagged, split = Lockstep(spec), Lockstep(spec)
+    split._lagged = False
+    assert lagged._lagged
+    return lagged, split
+
+
+def _same(a, b) -> bool:
+    if (a.fitness, a.steps, a.collided, a.failed) != (b.fitness, b.steps, b.collided, b.failed):
+        return False
+    return a.trace.keys() == b.trace.keys() and all(
+        np.array_equal(a.trace[k], b.trace[k]) for k in a.trace)
+
+
+def test_lagged_order_equals_split_order_on_evolved_networks():
+    spec = load_spec("obstacle", ["steps=400"])
+    pop, _ = bench.bench_population()
+    lagged, split = _pair(spec)
+    ra, rb = lagged.run(pop, 5, trace=True), split.run(pop, 5, trace=True)
+    assert sum(r.collided for r in ra) >= 5  # some end early, at a collision
+    assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+    # incremental feeding with mixed seeds (the pool workers' way): per-slot tables
+    for eng in (lagged, split):
+        for k, g in enumerate(pop[:12]):
+            eng.submit(k, g, seed=k % 3)
+    da, db = lagged.drain(12), split.drain(12)
+    assert all(_same(a, b) for a, b in zip(da, db, strict=True))
+
+
+def test_lagged_order_reports_failures_as_the_split_order():
+    # a 400 ms physics step, 2 per control step: the spinning robot blows up (mjWARN_BADQACC)
+    spec = load_spec("obstacle", ["steps=300", "robot.physics_timestep=0.4",
+                                  "robot.control_period=0.8"])
+    spinner = Genome.initial(spec.input_labels, OUTPUTS)
+    spinner.bias = {8: 3.0, 9: -3.0}
+    still = Genome.initial(spec.input_labels, OUTPUTS)
+    lagged, split = _pair(spec)
+    for seed in (0, 1, 2):
+        ra = lagged.run([still, spinner, still], seed)
+        rb = split.run([still, spinner, still], seed)
+        assert ra[1].failed and ra[1].steps < spec.steps
+        assert not ra[0].failed and ra[0].steps == spec.steps
+        assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
