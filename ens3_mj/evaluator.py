@@ -542,18 +542,7 @@ class Lockstep:
                     self._record(slots[i], i, motors[i], reward[i])
         if not ended:
             return []
-        done: list[tuple[Hashable, RolloutResult]] = []
-        for i in sorted(set(ended)):
-            s = slots[i]
-            if s.job is None:
-                continue
-            done.append((s.job.key, self._result(s, i)))
-            self._release(s, i)
-            self.free.append(i)
-        gone = set(ended)
-        self.active = [i for i in act if i not in gone]
-        self._update_width()
-        return done
+        return self._finish(act, sorted(set(ended)))
 
     def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
         """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
@@ -711,9 +700,14 @@ class Lockstep:
                     s.rec["proximity"].append(last[0])
         finally:
             opt.disableflags = flags
+        return self._finish(act, finish)
+
+    def _finish(self, act: list[int], finish: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+        """The results of the slots `finish` (sorted) whose episodes ended this step; their
+        slots are freed and the active list shrinks."""
         done: list[tuple[Hashable, RolloutResult]] = []
         for i in finish:
-            s = slots[i]
+            s = self.slots[i]
             if s.job is None:
                 continue
             done.append((s.job.key, self._result(s, i)))

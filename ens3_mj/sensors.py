@@ -302,6 +302,19 @@ def light_noise(noise: np.ndarray, levels: NoiseLevels) -> np.ndarray:
     return 1.0 + levels.light * noise
 
 
+def strongest_ray(lit: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """(..., 8) strongest weighted ray of each sensor's fan, from the interpolated responses
+    `lit` of rays of `shape` (..., 8 * len(FAN_DEG)). A chain of maxima is the same number as
+    lit.max(-1) (max is exact; no NaN or -0.0 arise here) and several times faster than a
+    reduction over 5 elements."""
+    lit = lit.reshape(*shape[:-1], N_SENSORS, len(FAN_DEG))
+    lit *= FAN_WEIGHT
+    clean = np.maximum(lit[..., 0], lit[..., 1])
+    for k in range(2, len(FAN_DEG)):
+        np.maximum(clean, lit[..., k], out=clean)
+    return clean
+
+
 def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
                        offset: np.ndarray | None = None) -> np.ndarray:
     """(B, 8) proximity readings from raw rangefinder distances `rays` (B, 40) in m.
@@ -311,13 +324,7 @@ def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
     range clamp is folded into the interpolation.
     """
     lit = np.interp(rays * 1000.0, PROX_TABLE_MM, PROX_TABLE_READING, left=0.0)
-    lit = lit.reshape(*rays.shape[:-1], N_SENSORS, len(FAN_DEG))
-    lit *= FAN_WEIGHT
-    # strongest ray: a chain of maxima is the same number as lit.max(-1) (max is exact; no
-    # NaN or -0.0 arise here) and several times faster than a reduction over 5 elements
-    clean = np.maximum(lit[..., 0], lit[..., 1])
-    for k in range(2, len(FAN_DEG)):
-        np.maximum(clean, lit[..., k], out=clean)
+    clean = strongest_ray(lit, rays.shape)
     if gain is None:
         return np.rint(clean, out=clean)
     clean *= gain
@@ -520,11 +527,7 @@ class MeasuredIr(IrModel):
     def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
                  offset: np.ndarray | None = None) -> np.ndarray:
         lit = np.interp(rays * 1000.0, _MEAS_GRID_MM, _MEAS_GRID_R, left=0.0, right=0.0)
-        lit = lit.reshape(*rays.shape[:-1], N_SENSORS, len(FAN_DEG))
-        lit *= FAN_WEIGHT
-        clean = np.maximum(lit[..., 0], lit[..., 1])
-        for k in range(2, len(FAN_DEG)):
-            np.maximum(clean, lit[..., k], out=clean)
+        clean = strongest_ray(lit, rays.shape)
         if gain is None:
             clean += self.p["floor_median"]
         else:
