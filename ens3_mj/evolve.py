@@ -20,12 +20,8 @@ when that exists: a new run never reuses another run's folder; continue one with
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import math
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -39,17 +35,17 @@ from .cli import emit
 from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
-from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
-from .files import load_json_file, read_text_capped
+from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for older imports
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    HISTORY_COLUMNS,
+    HistoryRow,
+    RunDir,
+)
 from .safety import RunLock, check_fingerprint, config_fingerprint, validate_checkpoint
 
 OUTPUTS = ["motor_left", "motor_right"]
-CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
-CHECKPOINT_VERSION = 1
-HISTORY_COLUMNS = ["generation", "episode_seed", "best_fitness", "mean_fitness",
-                   "median_fitness", "best_task_fitness", "population", "best_hidden",
-                   "best_synapses", "mean_hidden", "mean_synapses", "evaluations"]
 RESUME_KEYS = {"generations", "workers", "evaluator", "ray_address", "log"}
 
 
@@ -100,117 +96,11 @@ def print_help(task: str) -> int:
     return cli_help(__doc__, task)
 
 
-# -- run directory ---------------------------------------------------------------------------
-
-class RunDir:
-    """Files of one run; every file a reader may load is written atomically."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.genomes = path / "genomes"
-        self.provenance: dict[str, Any] = {}
-        self.meta: dict[str, Any] = {}  # run id, task, seed: written into every genome file
-        self.fingerprint: str | None = None  # of the config, kept in every checkpoint
-
-    @property
-    def checkpoint(self) -> Path:
-        return self.path / "checkpoint.json"
-
-    def genome_file(self, generation: int) -> Path:
-        """Where the best genome of `generation` is kept."""
-        return self.genomes / f"gen_{generation:04d}.json"
-
-    def generations(self) -> list[int]:
-        """The generations whose best genome is on disk, in order."""
-        return sorted(int(p.stem[4:]) for p in self.genomes.glob("gen_*.json")
-                      if p.stem[4:].isdigit())
-
-    def create(self, cfg: dict[str, Any]) -> None:
-        """Write config.yaml: the resolved config, then the provenance block."""
-        self.genomes.mkdir(parents=True, exist_ok=True)
-        doc = {**cfg, "provenance": self.provenance} if self.provenance else cfg
-        atomic_write_text(self.path / "config.yaml", OmegaConf.to_yaml(OmegaConf.create(doc)))
-
-    def load_config(self) -> dict[str, Any]:
-        f = self.path / "config.yaml"
-        if not f.is_file():
-            raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
-        text = read_text_capped(f, "config")
-        try:
-            cfg = to_dict(OmegaConf.create(text))
-        except RecursionError:
-            raise UserError(f"{f} is nested too deeply to be a config; restore it") from None
-        except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
-            raise UserError(f"{f} is not a valid config ({' '.join(str(exc).split())})") from None
-        # provenance says where the run came from, not what it is: never part of the config
-        prov = cfg.pop("provenance", None) if isinstance(cfg, dict) else None
-        self.provenance = prov if isinstance(prov, dict) else {}
-        return validate_config(cfg, str(f))
-
-    def load_checkpoint(self) -> dict[str, Any]:
-        f = self.checkpoint
-        if not f.is_file():
-            raise UserError(f"{self.path} has no checkpoint.json; start the run again without "
-                            "resume=")
-        ck = load_json_file(f, "checkpoint")
-        if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-            raise UserError(f"{f} is not an ens3-mj checkpoint")
-        if ck.get("version") != CHECKPOINT_VERSION:
-            raise UserError(f"{f} has checkpoint version {ck.get('version')}; this ens3-mj "
-                            f"reads version {CHECKPOINT_VERSION}")
-        for key in ("state", "history", "best", "generation"):
-            if key not in ck:
-                raise UserError(f"checkpoint {f} lacks {key!r}; it is corrupt")
-        return ck
-
-    def write_generation(self, history: list[dict], timing: list[dict], result: GenerationResult,
-                         best: dict, state: dict) -> None:
-        """Everything of one finished generation; the checkpoint goes last."""
-        self._with_meta(result.best_genome, result.generation, result.best_fitness,
-                        result.best_task_fitness).save(self.genome_file(result.generation))
-        self._with_meta(Genome.from_dict(best["genome"]), best["generation"],
-                        best["fitness"]).save(self.path / "best.json")
-        atomic_write_text(self.path / "history.csv", _csv(HISTORY_COLUMNS, history))
-        atomic_write_text(self.path / "timing.csv",
-                          _csv(["generation", "wall_s", "evals_per_s"], timing))
-        ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-              "generation": result.generation + 1, "state": state, "history": history,
-              "timing": timing, "best": best, "config_sha256": self.fingerprint}
-        # allow_nan=False: a checkpoint never holds NaN or Infinity (not JSON)
-        atomic_write_text(self.checkpoint, json.dumps(ck, allow_nan=False))
-
-    def _with_meta(self, genome: Genome, generation: int, fitness: float,
-                   task_fitness: float | None = None) -> Genome:
-        g = genome.copy()
-        g.meta = {**self.meta, "generation": int(generation), "fitness": float(fitness)}
-        if task_fitness is not None:
-            g.meta["task_fitness"] = float(task_fitness)
-        return g
-
-
-def _csv(columns: list[str], rows: list[dict]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
-
+# -- the history row --------------------------------------------------------------------------
 
 def history_row(r: GenerationResult) -> dict[str, Any]:
-    return {
-        "generation": r.generation,
-        "episode_seed": r.episode_seed,
-        "best_fitness": repr(float(r.best_fitness)),
-        "mean_fitness": repr(float(r.mean_fitness)),
-        "median_fitness": repr(float(statistics.median(r.fitness))),
-        "best_task_fitness": repr(float(r.best_task_fitness)),
-        "population": r.population_size,
-        "best_hidden": r.n_hidden[r.best_index],
-        "best_synapses": r.n_synapses[r.best_index],
-        "mean_hidden": repr(float(statistics.fmean(r.n_hidden))),
-        "mean_synapses": repr(float(statistics.fmean(r.n_synapses))),
-        "evaluations": r.population_size,
-    }
+    """The history.csv / checkpoint row of a finished generation (ens3_mj.rundir.HistoryRow)."""
+    return HistoryRow.from_result(r).as_row()
 
 
 # -- the run ---------------------------------------------------------------------------------
@@ -242,7 +132,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
             merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(overrides))
             cfg = to_dict(merged)
         ck = run.load_checkpoint()
-        check_fingerprint(ck, fingerprint, run.path / "config.yaml", RESUME_KEYS)
+        check_fingerprint(ck, fingerprint, run.config_file, RESUME_KEYS)
     else:
         cfg = to_dict(compose("light" if task is None else task, overrides))
         claim = not cfg.get("out")

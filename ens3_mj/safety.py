@@ -14,8 +14,7 @@ from typing import Any
 
 from .config import MAX_GENERATIONS, MAX_HIDDEN, MAX_POPULATION, MAX_SEED
 from .errors import UserError
-
-LOCK_NAME = ".lock"
+from .rundir import LOCK_NAME  # the run folder (ens3_mj.rundir) owns its file names
 
 
 class RunLock:
