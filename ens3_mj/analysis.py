@@ -26,7 +26,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -43,6 +42,7 @@ from .ens3.genome import Genome
 from .ens3.network import Network, bistable_interval
 from .episode import Episode
 from .evaluator import Rollout, RolloutResult, compile_model, network_inputs
+from .rundir import RunDir
 from .sensors import scale_light
 
 #: Rim speed of one Khepera speed unit (1 pulse of 1/12 mm per 10 ms), m/s.
@@ -465,13 +465,11 @@ def element_history(run: str | Path, max_length: int = 3) -> dict[str, Any]:
     population (checkpoint.json): counts per generation, how many generations each element
     (the same neurons) stays in the best without a break, and the population's share of
     individuals holding one."""
-    run = Path(run)
-    gens = sorted(int(p.stem[4:]) for p in (run / "genomes").glob("gen_*.json")
-                  if p.stem[4:].isdigit())
+    rd = RunDir(run)
+    gens = rd.generations()
     per_gen, spans, open_ = [], [], {}
     for g in gens:
-        els = {e.neurons: e for e in bistable_elements(
-            Genome.load(run / "genomes" / f"gen_{g:04d}.json"), max_length)}
+        els = {e.neurons: e for e in bistable_elements(rd.genome(g), max_length)}
         per_gen.append(len(els))
         for key in list(open_):
             if key not in els:
@@ -481,9 +479,9 @@ def element_history(run: str | Path, max_length: int = 3) -> dict[str, Any]:
     end = gens[-1] + 1 if gens else 0
     spans += [end - s for s in open_.values()]
     pop_share = math.nan
-    ck = run / "checkpoint.json"
-    if ck.is_file():
-        pop = json.loads(ck.read_text())["state"]["population"]
+    ck = rd.checkpoint_data()
+    if ck is not None:
+        pop = ck["state"]["population"]
         holds = [bool(bistable_elements(Genome.from_dict(e["genome"]), max_length)) for e in pop]
         pop_share = float(np.mean(holds)) if holds else math.nan
     return {"generations": gens, "per_generation": per_gen,

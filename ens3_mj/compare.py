@@ -22,7 +22,6 @@ Writes DIR/COMPARISON.md, DIR/comparison.json, DIR/fig_fitness.png and DIR/fig_s
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError, run_cli
+from .rundir import RunDir
 
 ALGORITHM_ORDER = ("ens3", "neat", "cmaes")
 COLORS = {"ens3": "tab:blue", "neat": "tab:orange", "cmaes": "tab:green"}
@@ -117,8 +117,6 @@ def run_name(task: str, algorithm: str, seed: int) -> str:
 
 def _status(run: Path) -> tuple[int, int] | None:
     """(generations done, generations wanted) of an existing run, None when there is none."""
-    from .evolve import RunDir
-
     rd = RunDir(run)
     if not rd.checkpoint.is_file():
         return None
@@ -132,7 +130,6 @@ def _check_reusable(run: Path, task: str, algorithm: str, seed: int,
     from omegaconf import OmegaConf
 
     from .config import compose, to_dict
-    from .evolve import RunDir
 
     have = RunDir(run).load_config()
     want = to_dict(compose(task, [f"seed={seed}", f"algorithm={algorithm}", *overrides]))
@@ -176,22 +173,16 @@ def ensure_run(a: Args, task: str, algorithm: str, seed: int, ens3_run: Path | N
 
 # -- measuring -----------------------------------------------------------------------------
 
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 def claim_metrics(run: Path, task: str, a: Args) -> dict[str, Any]:
     """The claim metrics ens3_mj.analysis offers, for the run's final best (best.json)."""
     from .analysis import coverage, lamp_approach, self_excitatory
     from .config import TaskSpec
-    from .ens3.genome import Genome
     from .evaluator import Rollout
-    from .evolve import RunDir
 
-    cfg = RunDir(run).load_config()
+    rd = RunDir(run)
+    cfg = rd.load_config()
     spec = TaskSpec.from_config(cfg)
-    genome = Genome.load(run / "best.json")
+    genome = rd.best()
     hyst = [x for x in self_excitatory(genome) if x.neuron in genome.hidden]
     out: dict[str, Any] = {"hidden": genome.n_hidden, "synapses": genome.n_synapses,
                            "self_excitatory_hidden": len(hyst),
@@ -215,29 +206,28 @@ def claim_metrics(run: Path, task: str, a: Args) -> dict[str, Any]:
     if a.transfer > 0 and task in ("obstacle", "light"):
         from .transfer.__main__ import cmd_check
 
-        rep = cmd_check({"genome": str(run / "best.json"), "task": task, "port": "virtual",
+        rep = cmd_check({"genome": str(rd.best_file), "task": task, "port": "virtual",
                          "seed": "7", "duration": str(a.transfer), "baud": "38400"})
         out["transfer_ratio"] = float(rep["fitness_ratio"])
     return out
 
 
 def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dict[str, Any]:
-    from .evolve import RunDir
-
-    cfg = RunDir(run).load_config()
-    hist = read_csv(run / "history.csv")
-    timing = read_csv(run / "timing.csv")
-    evals = np.cumsum([int(r["evaluations"]) for r in hist]).tolist()
+    rd = RunDir(run)
+    cfg = rd.load_config()
+    hist = rd.read_history()
+    timing = rd.read_timing()
+    evals = np.cumsum([r.evaluations for r in hist]).tolist()
     budget = int(cfg["population"]) * int(cfg["generations"])
-    best = [float(r["best_fitness"]) for r in hist]
+    best = [r.best_fitness for r in hist]
     within = [b for b, e in zip(best, evals, strict=True) if e <= budget] or best[:1]
     return {
         "run": run.name, "task": task, "algorithm": algorithm, "seed": seed,
         "budget": budget, "evaluations": evals[-1], "cum_evaluations": evals,
-        "best_fitness": best, "best_hidden": [int(r["best_hidden"]) for r in hist],
-        "best_synapses": [int(r["best_synapses"]) for r in hist],
-        "mean_hidden": [float(r["mean_hidden"]) for r in hist],
-        "mean_synapses": [float(r["mean_synapses"]) for r in hist],
+        "best_fitness": best, "best_hidden": [r.best_hidden for r in hist],
+        "best_synapses": [r.best_synapses for r in hist],
+        "mean_hidden": [r.mean_hidden for r in hist],
+        "mean_synapses": [r.mean_synapses for r in hist],
         "best_within_budget": max(within), "last_best_within_budget": within[-1],
         "wall_s": float(sum(float(r["wall_s"]) for r in timing)),
         "claims": claim_metrics(run, task, a),

@@ -5,19 +5,17 @@ Used by `ens3_mj.reproduce` (PNG files under docs/) and by the notebooks in note
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from .config import TaskSpec
+from .rundir import HISTORY, RunDir
 
 
-def read_history(run_dir: str | Path, name: str = "history.csv") -> dict[str, np.ndarray]:
+def read_history(run_dir: str | Path, name: str = HISTORY) -> dict[str, np.ndarray]:
     """history.csv (or another CSV of the run, e.g. timing.csv) as columns of floats."""
-    with open(Path(run_dir) / name) as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+    return RunDir(run_dir).columns(name)
 
 
 def _plt():

@@ -23,7 +23,6 @@ start k begins at step k * (steps + 1)); see docs/rerun.md.
 from __future__ import annotations
 
 import csv
-import io
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +31,7 @@ from typing import Any
 from .cli import help_task, print_help, wants_help
 from .config import MAX_SEED, MAX_STEPS, TaskSpec, compose, to_dict
 from .errors import UserError, run_cli
-from .files import loads_json, read_text_capped
+from .rundir import RunDir
 
 KEYS = ("generation", "task", "seed", "starts", "steps", "out", "spawn")
 PATH_COLORS = [(40, 120, 220), (228, 26, 28), (77, 175, 74), (152, 78, 163), (255, 127, 0),
@@ -98,23 +97,19 @@ def parse_args(argv: list[str]) -> ReplayArgs:
 
 
 def _history(run_dir: Path) -> dict[int, dict[str, str]]:
-    f = run_dir / "history.csv"
-    if not f.is_file():
+    rd = RunDir(run_dir)
+    if not rd.history_file.is_file():
         return {}
-    text = read_text_capped(f, "history")
     try:
-        return {int(r["generation"]): r for r in csv.DictReader(io.StringIO(text))}
+        return {int(r["generation"]): r for r in rd.history_rows()}
     except (KeyError, TypeError, ValueError, csv.Error):
-        raise UserError(f"{f} is corrupt (a row without a whole-number generation); restore "
-                        "it, or give seed=S") from None
+        raise UserError(f"{rd.history_file} is corrupt (a row without a whole-number "
+                        "generation); restore it, or give seed=S") from None
 
 
 def _best_generation(run_dir: Path) -> int | None:
-    f = run_dir / "checkpoint.json"
-    if not f.is_file():
-        return None
     try:
-        g = loads_json(read_text_capped(f, "checkpoint"), f"checkpoint {f}")["best"]["generation"]
+        g = RunDir(run_dir).checkpoint_data()["best"]["generation"]
     except (KeyError, TypeError):
         return None
     return g if isinstance(g, int) and not isinstance(g, bool) and g >= 0 else None
@@ -122,18 +117,17 @@ def _best_generation(run_dir: Path) -> int | None:
 
 def locate_genome(args: ReplayArgs) -> tuple[Path, int | None]:
     """The genome file to replay and the generation it comes from (None if unknown)."""
-    from .evolve import RunDir
-
     run = args.run_dir
+    rd = RunDir(run)
     if args.generation is None:
-        f = run / "best.json"
+        f = rd.best_file
         if not f.is_file():
             raise UserError(f"{run} has no best.json yet; let the run finish a generation or "
                             "pick one with generation=N")
         return f, _best_generation(run)
-    f = RunDir(run).genome_file(args.generation)
+    f = rd.genome_file(args.generation)
     if not f.is_file():
-        have = RunDir(run).generations()
+        have = rd.generations()
         held = f"it holds generations {have[0]}..{have[-1]}" if have else "it holds none yet"
         raise UserError(f"{run} has no genome for generation {args.generation} "
                         f"({f.name}); {held}")
@@ -160,8 +154,6 @@ def main(argv: list[str]) -> int:
             "A run's config.yaml holds these keys, with the run's values; task= replays in "
             "another task's arena."))
     args = parse_args(argv)
-    from .evolve import RunDir
-
     if not args.run_dir.is_dir():
         what = "is not a directory" if args.run_dir.exists() else "does not exist"
         raise UserError(f"run directory {args.run_dir} {what}; give a directory written by "

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .analysis import (
     REFERENCE_NAMES,
@@ -44,8 +43,8 @@ from .config import TaskSpec, load_spec
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .evaluator import Rollout
-from .evolve import RunDir
-from .figures import fig_network, fig_paths, fig_performance, read_history
+from .figures import fig_network, fig_paths, fig_performance
+from .rundir import RunDir
 
 FULL = {"obstacle": {"generations": 200}, "light": {"generations": 50}}
 QUICK = {"obstacle": {"generations": 12, "population": 16, "steps": 600},
@@ -81,10 +80,10 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
 
     out = run_dir(s, task, seed)
     gens = s.scale[task]["generations"]
-    hist = out / "history.csv"
-    if hist.is_file() and len(hist.read_text().splitlines()) - 1 >= gens:
+    rd = RunDir(out)
+    if rd.history_file.is_file() and len(rd.history_rows()) >= gens:
         return out, run_wall_seconds(out)
-    if (out / "checkpoint.json").is_file():
+    if rd.checkpoint.is_file():
         code = evolve([f"resume={out}", f"workers={s.workers}"])
     else:
         extra = [f"{k}={v}" for k, v in s.scale[task].items()]
@@ -103,9 +102,7 @@ def run_dir(s: Settings, task: str, seed: int) -> Path:
 
 def run_wall_seconds(run: Path) -> float:
     """Evolution wall time of a run directory (its timing.csv; resumed parts add up)."""
-    if not (run / "timing.csv").is_file():
-        return float("nan")
-    return float(read_history(run, "timing.csv")["wall_s"].sum())
+    return RunDir(run).wall_seconds()
 
 
 def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
@@ -113,12 +110,12 @@ def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
     generation when the run is shorter."""
     rd = RunDir(run)
     g = min(generation, rd.generations()[-1])
-    return g, Genome.load(rd.genome_file(g))
+    return g, rd.genome(g)
 
 
 def run_steps(run: Path) -> int:
     """Control steps per evaluation the run was evolved with (its config.yaml)."""
-    return int(yaml.safe_load((run / "config.yaml").read_text())["steps"])
+    return int(RunDir(run).saved_config()["steps"])
 
 
 def spec_steps(task: str, steps: int) -> TaskSpec:
@@ -179,7 +176,7 @@ def claim_1(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
         refs[name] = (rows[-1]["coverage_long"], rows[-1]["wall_distance_m"])
         curves[name] = _curve(ex, spec.arena, grid)
     for run in runs["obstacle"]:
-        h = read_history(run)
+        h = RunDir(run).columns()
         for label, want in (("gen35", 35), ("last", 10**9)):
             g, genome = gen_genome(run, want)
             ex = exploration(genome, spec, n, horizons)

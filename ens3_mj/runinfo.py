@@ -216,13 +216,13 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
 def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     """RUN_DIR/summary.png from history.csv: best / mean fitness and network size per
     generation. Returns (path or None, a note for the summary)."""
-    from .figures import read_history
+    from .rundir import RunDir
     try:  # a bare Figure: no pyplot, so the caller's matplotlib backend stays as it was
         from matplotlib.figure import Figure
     except ImportError:
         return None, ("no summary.png (matplotlib is missing: pip install 'matplotlib>=3.8', "
                       "a dependency of ens3-mj)")
-    h = read_history(run_dir)
+    h = RunDir(run_dir).columns()
     if not h:
         return None, "no summary.png (no finished generation)"
     gen = h["generation"]  # numbered as in history.csv and genomes/gen_NNNN.json

@@ -35,6 +35,7 @@ from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .paths import tasks_dir
+from .rundir import RunDir
 
 EXPERIMENTS = ("obstacle", "light")
 CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
@@ -195,13 +196,13 @@ def _strip(cfg: dict[str, Any]) -> dict[str, Any]:
 
 def finished(run: Path, generations: int) -> bool:
     """A run folder is complete when its checkpoint stands at the last generation."""
-    ck = run / "checkpoint.json"
-    if not ck.is_file():
+    rd = RunDir(run)
+    if not rd.checkpoint.is_file():
         return False
     try:
-        return int(json.loads(ck.read_text())["generation"]) >= generations
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-        raise UserError(f"{ck} is corrupt; delete {run} to evolve it again") from None
+        return int(rd.checkpoint_data()["generation"]) >= generations
+    except (UserError, KeyError, TypeError, ValueError):
+        raise UserError(f"{rd.checkpoint} is corrupt; delete {run} to evolve it again") from None
 
 
 def ensure(plan: Plan, s: Settings) -> Path:
@@ -209,8 +210,9 @@ def ensure(plan: Plan, s: Settings) -> Path:
     from .evolve import main as evolve
 
     run = plan.out
-    if (run / "config.yaml").is_file():
-        have = _strip(to_dict(yaml.safe_load((run / "config.yaml").read_text())))
+    rd = RunDir(run)
+    if rd.config_file.is_file():
+        have = _strip(to_dict(rd.saved_config()))
         want = _strip(_config_of(plan))
         if have != want:
             diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
@@ -221,7 +223,7 @@ def ensure(plan: Plan, s: Settings) -> Path:
     execution = [f"workers={s.workers}", f"evaluator={s.evaluator}"]
     if s.ray_address:
         execution.append(f"ray_address={s.ray_address}")
-    if (run / "checkpoint.json").is_file():
+    if rd.checkpoint.is_file():
         code = evolve([f"resume={run}", *execution])
     else:
         code = evolve([f"task={plan.task}", *plan.overrides, f"out={run}", "log=none",
@@ -234,12 +236,10 @@ def ensure(plan: Plan, s: Settings) -> Path:
 # -- measuring ---------------------------------------------------------------------------------
 
 def _last_best(run: Path) -> tuple[int, Genome, TaskSpec, dict[str, Any]]:
-    from .evolve import RunDir
-
     rd = RunDir(run)
     cfg = rd.load_config()
     g = rd.generations()[-1]
-    return g, Genome.load(rd.genome_file(g)), TaskSpec.from_config(cfg), cfg
+    return g, rd.genome(g), TaskSpec.from_config(cfg), cfg
 
 
 def _median(xs: list[float]) -> float:
@@ -250,17 +250,16 @@ def _median(xs: list[float]) -> float:
 def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
     from .analysis import drive_through, element_history, exploration, transfer_starts
     from .evaluator import Rollout
-    from .figures import read_history
 
     g, genome, spec, cfg = _last_best(run)
     h0, h1 = (int(x) for x in m["horizons"])
     ex = exploration(genome, spec, int(m["starts"]), (h0, h1))
     hist = element_history(run)
     trace = Rollout(spec).run(genome, 1000, trace=True).trace
-    tr = transfer_starts(run / "genomes" / f"gen_{g:04d}.json", cfg["task"],
+    tr = transfer_starts(RunDir(run).genome_file(g), cfg["task"],
                          range(int(m["transfer_starts"])), float(m["transfer_duration"]))
     return {"generation_obstacle": g,
-            "best_F1": float(read_history(run)["best_task_fitness"][-1]),
+            "best_F1": float(RunDir(run).columns()["best_task_fitness"][-1]),
             "coverage_short": _median([e.coverage[0] for e in ex]),
             "coverage_long": _median([e.coverage[1] for e in ex]),
             "collisions": int(sum(e.collided for e in ex)), "starts": len(ex),
@@ -286,7 +285,6 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
         without_lamps,
     )
     from .evaluator import Rollout
-    from .figures import read_history
 
     g, genome, spec, cfg = _last_best(run)
     app = lamp_approach(genome, spec, int(m["light_starts"]), seed=2000)
@@ -297,10 +295,10 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
               for x in (genome, ablate(genome, "proximity"))]
     back = [backwards_share(r.trace["motors"])
             for r in Rollout(spec).run_starts(genome, [2000, 2001], trace=True)]
-    tr = transfer_starts(run / "genomes" / f"gen_{g:04d}.json", cfg["task"],
+    tr = transfer_starts(RunDir(run).genome_file(g), cfg["task"],
                          range(int(m["transfer_starts"])), float(m["transfer_duration"]))
     return {"generation_light": g,
-            "best_F2": float(read_history(run)["best_task_fitness"][-1]),
+            "best_F2": float(RunDir(run).columns()["best_task_fitness"][-1]),
             "ring_radius_m": _median([a.mean_distance_second_half for a in app]),
             "reach_fraction": sum(a.reached for a in app) / len(app),
             "backwards_light": _median(back),
@@ -313,8 +311,6 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
 def measured(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, Any]:
     """The run's claim metrics, from study_metrics.json when it was measured the same way on
     the same last generation."""
-    from .evolve import RunDir
-
     f = run / "study_metrics.json"
     last = RunDir(run).generations()[-1]
     if f.is_file():
@@ -394,7 +390,6 @@ def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[st
                  done: list[tuple[Plan, Path]], rows: dict[str, dict[int, dict[str, Any]]],
                  refs: dict[str, dict[str, Any]], figure: str | None) -> None:
     from .analysis import REFERENCE_NAMES, ideal_sweep, nearest_reference, sweep_step
-    from .figures import read_history
 
     h0, h1 = m["horizons"]
     summary = summarise(rows)
@@ -461,7 +456,7 @@ def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[st
               "|---|---|---|---|"]
     for plan, run in done:
         r = rows[plan.cell][plan.seed]
-        wall = float(read_history(run, "timing.csv")["wall_s"].sum())
+        wall = RunDir(run).wall_seconds()
         keys = [k for k, _, _ in COLUMNS if k in r and (
             (plan.experiment == "obstacle") == (k not in ("ring_radius_m", "dark_radius_m",
                                                           "ablated_dark_radius_m",

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from ens3_mj.evolve import main
+from ens3_mj.rundir import HISTORY_COLUMNS, HistoryRow, RunDir, _csv
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 WRITE = os.environ.get("ENS3_MJ_WRITE_GOLDEN") == "1"
@@ -83,3 +84,38 @@ def test_resumed_run_writes_the_golden_files(task):
     assert sorted(got) == sorted(want)
     for rel in want:
         assert got[rel] == want[rel], f"{task} resumed: {rel} differs from tests/golden/{task}"
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_rundir_reads_back_the_golden_run(task):
+    """The typed readers give back exactly what the golden files hold: history rows that
+    write the same history.csv again, the genomes, the best, the checkpoint, the config."""
+    run = Path("run")
+    assert main([f"task={task}", *ARGS, f"generations={GENERATIONS}", f"out={run}"]) == 0
+    rd, golden = RunDir(run), GOLDEN / task
+    hist = rd.read_history()
+    assert all(isinstance(h, HistoryRow) for h in hist)
+    assert [h.generation for h in hist] == list(range(GENERATIONS))
+    assert _csv(HISTORY_COLUMNS, [h.as_row() for h in hist]) == (golden / "history.csv").read_text()
+    ck = rd.load_checkpoint()
+    assert ck["history"] == [h.as_row() for h in hist] and ck["generation"] == GENERATIONS
+    assert rd.checkpoint_data() == ck
+    assert list(rd.columns()["best_fitness"]) == [h.best_fitness for h in hist]
+    assert rd.wall_seconds() > 0 and len(rd.read_timing()) == GENERATIONS
+    assert rd.generations() == list(range(GENERATIONS))
+    for g in rd.generations():
+        want = json.loads((golden / "genomes" / f"gen_{g:04d}.json").read_text())
+        got = rd.genome(g)
+        assert {k: v for k, v in got.to_dict().items() if k != "meta"} == {
+            k: v for k, v in want.items() if k != "meta"}
+        assert got.meta["generation"] == g
+        assert got.meta["fitness"] == hist[g].best_fitness
+    best = json.loads((golden / "best.json").read_text())
+    assert {k: v for k, v in rd.best().to_dict().items() if k != "meta"} == {
+        k: v for k, v in best.items() if k != "meta"}
+    assert best["meta"]["fitness"] == max(h.best_fitness for h in hist) == ck["best"]["fitness"]
+    cfg = rd.load_config()
+    assert cfg["task"] == task and cfg["generations"] == GENERATIONS
+    assert rd.provenance["run_id"].startswith("run-") and "provenance" not in cfg
+    assert rd.saved_config()["provenance"]["run_id"] == rd.provenance["run_id"]
+    assert rd.lock_file.is_file()

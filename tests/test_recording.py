@@ -112,7 +112,7 @@ def test_graph_has_one_node_per_neuron_and_one_edge_per_synapse(run_dir: Path) -
 def test_replayed_path_has_a_point_per_step_plus_start(run_dir: Path) -> None:
     from ens3_mj.config import TaskSpec
     from ens3_mj.evaluator import Rollout
-    from ens3_mj.evolve import RunDir
+    from ens3_mj.rundir import RunDir
 
     chunks = _chunks(run_dir / "recording.rrd")
     spec = TaskSpec.from_config(RunDir(run_dir).load_config())

@@ -21,7 +21,8 @@ import yaml
 
 import ens3_mj
 from ens3_mj.ens3.genome import Genome
-from ens3_mj.evolve import RunDir, main
+from ens3_mj.evolve import main
+from ens3_mj.rundir import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["task=light", "population=4", "steps=30", "workers=1", "log=none"]

@@ -10,7 +10,6 @@ CMA-ES (cmaes) are the others (ens3_mj/algorithms/__init__.py holds the registry
 from __future__ import annotations
 
 import base64
-import csv
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ import numpy as np
 from ..ens3.algorithm import SEED_LIMIT, GenerationResult
 from ..ens3.genome import Genome
 from ..errors import UserError
+from ..rundir import RunDir
 
 
 class Algorithm(Protocol):
@@ -65,14 +65,14 @@ def own_episode_seed(seed: int, generation: int) -> int:
 def episode_seeds_from(run: str | Path, generations: int) -> list[int]:
     """The per-generation episode seeds of a finished run (its history.csv), for a comparison
     with the same start poses and noise as that run."""
-    path = Path(run) / "history.csv"
-    try:
-        with path.open(newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        seeds = [int(r["episode_seed"]) for r in rows]
-    except FileNotFoundError:
+    rd = RunDir(run)
+    path = rd.history_file
+    if not path.is_file():
         raise UserError(f"episodes_from={run}: {path} not found; give a run folder that "
-                        "holds a history.csv") from None
+                        "holds a history.csv")
+    try:
+        rows = rd.history_rows()
+        seeds = [int(r["episode_seed"]) for r in rows]
     except (KeyError, ValueError, OSError) as exc:
         raise UserError(f"episodes_from={run}: {path} unreadable ({exc}); give a run folder "
                         "written by ens3_mj.evolve") from None
