@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .rundir import RunDir
 
 # keys whose value is shown in the first line of a run, in this order
 HEADLINE_KEYS = ("task", "seed", "population", "generations", "steps", "workers")
@@ -193,13 +194,14 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
     run = _shown(out)
     py = tool("python")
     g = int(best["generation"])
+    rd = RunDir(out)
     row = next((r for r in history if int(r["generation"]) == g), None)
     size = f" ({row['best_hidden']} hidden / {row['best_synapses']} synapses)" if row else ""
     lines = [
         f"done: {len(history)} generations of task={cfg['task']} seed={cfg['seed']} in "
         f"{fmt_duration(wall_s)} (this session)",
         f"best fitness {float(best['fitness']):.1f} from generation {g}{size}, numbered as in "
-        f"history.csv: {_shown(Path(out) / 'best.json')} = genomes/gen_{g:04d}.json",
+        f"history.csv: {_shown(rd.best_file)} = {rd.genome_file(g).relative_to(rd.path)}",
         f"run folder {run}: config.yaml, history.csv, genomes/, best.json, {plot_note}",
         "next:",
     ]
@@ -208,7 +210,7 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
     lines += [
         f"  replay the best:      {py} -m ens3_mj.replay {run} starts=5",
         f"  check on a (virtual) Khepera: {py} -m ens3_mj.transfer check "
-        f"genome={_shown(Path(out) / 'best.json')} task={cfg['task']} port=virtual",
+        f"genome={_shown(rd.best_file)} task={cfg['task']} port=virtual",
     ]
     return "\n".join(lines)
 
@@ -216,7 +218,6 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
 def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     """RUN_DIR/summary.png from history.csv: best / mean fitness and network size per
     generation. Returns (path or None, a note for the summary)."""
-    from .rundir import RunDir
     try:  # a bare Figure: no pyplot, so the caller's matplotlib backend stays as it was
         from matplotlib.figure import Figure
     except ImportError:
