@@ -171,7 +171,9 @@ def _load_genome(opts: dict[str, str]) -> Genome:
         raise UserError("genome=PATH is required (e.g. genome=runs/light-seed0/best.json)")
     path = Path(opts["genome"])
     if path.is_dir():
-        path = path / "best.json"
+        from ..rundir import RunDir
+
+        path = RunDir(path).best_file
     if not path.is_file():
         raise UserError(f"genome file {path} not found; give a genome JSON or a run directory")
     return Genome.load(path)
