@@ -1,0 +1,785 @@
+"""The lockstep engine: raw-MuJoCo rollouts identical to the dm_control tasks, a batch at a time.
+
+`Lockstep` compiles the task's MJCF once (the very model the composer task builds) and steps a
+batch of episodes together, one MjData each: the physics per episode in C, then the sensor
+post-processing of the whole batch as numpy operations, then one matrix-vector product per
+network. Every number a rollout computes is elementwise over the batch or per episode, with
+the same operations in the same order as `Episode` (which the composer task runs), so a
+genome's trajectory, readings and fitness equal those of stepping `ens3_mj.load(task, seed)`,
+bit for bit, whatever the batch holds (tests/test_evaluator.py checks it step by step).
+
+Per control step and episode, the C work is `mj_step2` + `mj_step(substeps - 1)` + `mj_step1`
+(with sensors enabled, so the rangefinders are cast at the new pose). That equals
+`mj_step(substeps)` + `mj_kinematics` + `mj_sensorPos` of `Episode.step` exactly (`mj_step`
+is `mj_step1` + `mj_step2`), without computing the kinematics twice. When the network acts on
+readings at least one step old (`robot.latency_steps` >= 1, the default) and no light is
+sensed, the same C calls run in two calls per robot instead of three (`_step_lagged`).
+
+A model's `opt.disableflags` is toggled around the sensing call, so one MjModel must not be
+stepped from two threads at once (each process and each SimRobot has its own).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..arenas import clearance_many
+from ..config import TaskSpec
+from ..ens3.genome import Genome
+from ..ens3.network import Network
+from ..episode import Episode, episode_seed, motor_commands, step_reward
+from ..sensors import (
+    LIGHT_BRIGHT,
+    LIGHT_DARK,
+    N_SENSORS,
+    PROX_MAX,
+    light_noise,
+    scale_light,
+    scale_proximity,
+)
+from .results import RolloutResult, log, worst_fitness
+
+#: Episodes stepped together in one process. Larger batches spread the fixed cost of each
+#: numpy call over more episodes; see BENCHMARKS.md for the measurement behind the value.
+DEFAULT_SLOTS = 64
+
+
+assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
+_SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+def compile_model(spec: TaskSpec) -> mujoco.MjModel:
+    """The MjModel of the task, compiled from the composer task's own MJCF."""
+    from dm_control import mjcf
+
+    from ..tasks import make_task
+
+    task = make_task(spec)
+    physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+    return physics.model.ptr
+
+
+def network_inputs(spec: TaskSpec, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """The network's input vector: the task's sensor groups, scaled, in config order."""
+    parts = [scale_proximity(proximity) if g == "proximity" else scale_light(light)
+             for g in spec.inputs]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+class SafeGrid:
+    """Cells of the arena where the robot cannot touch a wall or an obstacle, so the contact
+    list need not be searched: every robot geom lies within `reach` of the robot's root
+    position (bounding spheres from the compiled model) and walls and obstacles are vertical
+    prisms, so a horizontal clearance above reach (plus margins) rules any contact out."""
+
+    CELL = 0.005  # m
+
+    def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int) -> None:
+        d = mujoco.MjData(model)
+        mujoco.mj_forward(model, d)
+        robot = [g for g in range(model.ngeom)
+                 if model.body_rootid[model.geom_bodyid[g]] == root_body]
+        self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
+                         + float(model.geom_rbound[g]) for g in robot)
+        margin = 2.0 * float(model.geom_margin.max()) + 1e-3
+        half = float(spec.arena.get("size", 1.0)) / 2
+        h = self.CELL
+        self.n = n = int(math.ceil(2 * half / h))
+        self.x0 = -half
+        self.inv = 1.0 / h
+        centres = self.x0 + (np.arange(n) + 0.5) * h
+        cx, cy = np.meshgrid(centres, centres, indexing="ij")
+        clear = clearance_many(spec.arena, np.stack((cx.ravel(), cy.ravel()), axis=1))
+        free = clear > self.reach + h * math.sqrt(0.5) + margin
+        self.cells = bytes(free.astype(np.uint8))  # row-major: cell (ix, iy) at ix * n + iy
+
+    def safe(self, x: float, y: float) -> bool:
+        u = (x - self.x0) * self.inv
+        v = (y - self.x0) * self.inv
+        n = self.n
+        return 0.0 <= u < n and 0.0 <= v < n and self.cells[int(u) * n + int(v)] == 1
+
+
+# -- the lockstep engine -----------------------------------------------------------------------
+
+@dataclass
+class _Job:
+    key: Hashable
+    genome: Genome
+    seed: int
+    trace: bool
+
+
+class _Slot:
+    """One MjData of the batch, its cached array views and the episode running on it."""
+
+    __slots__ = ("data", "rays", "sites", "xmat", "lamps", "ctrl", "qpos", "warning", "mocap",
+                 "job", "wb", "x", "a", "n1", "nn", "collided", "failed", "start_pose", "rec",
+                 "deadline", "cmv", "qmv", "wmv", "fail_at")
+
+    def __init__(self, engine: Lockstep) -> None:
+        m, ep = engine.model, engine.episode
+        self.data = d = mujoco.MjData(m)
+        v = ep.sensors.views(d)
+        self.rays, self.sites, self.xmat, self.lamps = v.rays, v.sites, v.xmat, v.lamps
+        self.ctrl = d.ctrl
+        self.qpos = d.qpos
+        self.warning = d.warning.number  # a live view, as dm_control's Physics keeps it
+        # the same memory as memoryviews: a scalar read or write costs a third of numpy's
+        self.cmv, self.qmv, self.wmv = (memoryview(d.ctrl), memoryview(d.qpos),
+                                        memoryview(self.warning))
+        self.fail_at = -1  # the step count a failure found early is reported at
+        self.mocap = d.mocap_pos[ep.lamp_mocap] if ep.lamp_mocap >= 0 else None
+        self.job: _Job | None = None
+        self.wb = np.zeros((0, 0))
+        self.x = self.a = np.zeros(0)
+        self.n1 = self.nn = 0
+        self.collided = False
+        self.failed = False
+        self.start_pose = (0.0, 0.0, 0.0)
+        self.rec: dict[str, list] | None = None
+        self.deadline = 0
+
+
+class Lockstep:
+    """Roll out many genomes on one compiled model, `slots` episodes stepped together.
+
+    `run(genomes, seed)` evaluates a list; `submit` + `step` feed it incrementally (the pool
+    workers do, so that a freed slot takes the next genome at once). Each slot's numbers
+    depend only on its own genome and seed.
+    """
+
+    def __init__(self, spec: TaskSpec, model: mujoco.MjModel | None = None, noise: bool = True,
+                 slots: int = DEFAULT_SLOTS) -> None:
+        self.spec = spec
+        self.model = compile_model(spec) if model is None else model
+        self.noise = noise
+        self.capacity = max(1, int(slots))
+        self.episode = ep = Episode(spec, self.model, noise=noise)
+        self.sense_light = ep.sense_light
+        self.n_in = len(spec.input_labels)
+        self.pending: deque[_Job] = deque()
+        self.slots: list[_Slot] = []
+        self.active: list[int] = []
+        self.free: list[int] = []
+        self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
+        self._motor: dict[int, np.ndarray | None] = {}  # seed -> motion-noise draws
+        self._motor_gain: dict[int, np.ndarray | None] = {}  # seed -> (steps, 3) wheel gains
+        self._latency = ep.latency  # network inputs are this many control steps old
+        self._seeds: dict[int, int] = {}  # seed -> active slots running it
+        self._width = 1  # widest network (non-input neurons) among the active slots
+        self._clock = 0  # control steps taken by this engine
+        self._deadline: dict[int, list[int]] = {}  # clock -> slots whose episode ends then
+        self._starts: dict[int, int] = {}  # deadline -> active slots with it (same t when one)
+        self._tracing = 0  # active slots recording a trace
+        self._lamp_table = ([ep.lamp_position(t) for t in range(spec.steps + 1)]
+                            if ep.lamp_mocap >= 0 else [])
+        self._grid = SafeGrid(spec, self.model, self._robot_root())
+        # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
+        self._floor_first = not ep._obstacle[0]
+        # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
+        # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
+        self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
+        self._resize(0, 2)
+        self.free.append(self._new_slot())
+
+    def _robot_root(self) -> int:
+        """The body that carries the robot's free joint (its position is qpos[adr:adr+3])."""
+        ep = self.episode
+        for j in range(self.model.njnt):
+            if int(self.model.jnt_qposadr[j]) == ep.qpos_adr:
+                return int(self.model.jnt_bodyid[j])
+        raise ValueError("the robot has no free joint")
+
+    # -- batch arrays ------------------------------------------------------------------------
+    def _resize(self, rows: int, width_non: int) -> None:
+        """Batch arrays for `rows` slots and networks of up to `width_non` non-input neurons,
+        keeping what the slots in use hold (rare: a new slot or a bigger network)."""
+        n_in = self.n_in
+        old = getattr(self, "_S", None)
+        arrays = {
+            "_S": np.zeros((rows, 1 + n_in + width_non)),  # rows [1, inputs, outputs, hidden]
+            "_A": np.zeros((rows, width_non)),  # activations of the non-input neurons
+            "_prox": np.zeros((rows, N_SENSORS)),
+            "_light": np.full((rows, N_SENSORS), LIGHT_DARK),
+            "_t": np.zeros(rows, dtype=np.int64),
+            "_on": np.zeros(rows, dtype=np.int64),  # 1 while a slot runs an episode
+            "_fitness": np.zeros(rows),
+            "_rays": np.zeros((rows, self.episode.sensors.n_rays)),
+            # the last latency + 1 readings of each slot, at index t % (latency + 1)
+            "_hprox": np.zeros((rows, self._latency + 1, N_SENSORS)),
+            "_hlight": np.full((rows, self._latency + 1, N_SENSORS), LIGHT_DARK),
+            "_cmd": np.zeros((rows, 2)),  # wheel commands of the last step (motion noise in)
+        }
+        arrays["_S"][:, 0] = 1.0
+        if old is not None:
+            for name, new in arrays.items():
+                prev = getattr(self, name)
+                r = min(rows, prev.shape[0])
+                if new.ndim == 1:
+                    new[:r] = prev[:r]
+                else:
+                    c = min(new.shape[1], prev.shape[1])
+                    new[:r, :c] = prev[:r, :c]
+        for name, new in arrays.items():
+            setattr(self, name, new)
+        for i, slot in enumerate(self.slots):
+            self._bind(slot, i)
+
+    def _bind(self, s: _Slot, i: int) -> None:
+        s.x = self._S[i, :s.n1]
+        s.a = self._A[i, :s.nn]
+
+    def _new_slot(self) -> int:
+        self.slots.append(_Slot(self))
+        self._ray_views = [s.rays for s in self.slots]
+        self._resize(len(self.slots), self._A.shape[1])
+        return len(self.slots) - 1
+
+    # -- per-seed tables -----------------------------------------------------------------
+    def _seed_tables(self, seed: int) -> tuple:
+        """Start pose and noise gains of the first episode of `ens3_mj.load(task, seed)` (the
+        episode seed is `episode_seed(seed)`), computed once per seed."""
+        if seed not in self._tables:
+            if len(self._tables) >= 4:
+                in_use = {s.job.seed for s in self.slots if s.job is not None}
+                for k in [k for k in self._tables if k not in in_use]:
+                    del self._tables[k]
+                    self._motor.pop(k, None)
+                    self._motor_gain.pop(k, None)
+            draws = self.episode.draws(episode_seed(seed))
+            lv = self.episode.levels
+            tables = self.episode.prox_tables(draws)  # the IR model's per-step gain, offset
+            gain, offset = tables if tables is not None else (None, None)
+            lgain = light_noise(draws.light_noise, lv) if draws.light_noise is not None else None
+            self._tables[seed] = (draws.start_pose, gain, offset, lgain)
+            self._motor[seed] = mn = draws.motor_noise
+            # motor_commands' gains gL, gR, gw of every step, computed once (same expressions)
+            lvl = self.episode.motor_level
+            self._motor_gain[seed] = None if mn is None else np.stack(
+                (1.0 + lvl * mn[:, 0], 1.0 + lvl * mn[:, 1], 1.0 + 0.5 * lvl * mn[:, 2]), axis=1)
+        return self._tables[seed]
+
+    # -- feeding -------------------------------------------------------------------------
+    def submit(self, key: Hashable, genome: Genome, seed: int, trace: bool = False) -> None:
+        """Queue one episode of `genome` from the first episode of `ens3_mj.load(task, seed)`."""
+        self.pending.append(_Job(key, genome, int(seed), bool(trace)))
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.active or self.pending)
+
+    def run(self, genomes: Sequence[Genome], seed: int, trace: bool = False
+            ) -> list[RolloutResult]:
+        """Evaluate `genomes` on seed `seed`; results in the order of `genomes`."""
+        for i, g in enumerate(genomes):
+            self.submit(i, g, seed, trace)
+        return self.drain(len(genomes))
+
+    def drain(self, n: int) -> list[RolloutResult]:
+        """Step until every submitted episode has ended; results by key 0..n-1."""
+        out: list[RolloutResult | None] = [None] * n
+        while self.busy:
+            for key, res in self.step():
+                out[key] = res  # type: ignore[index]
+        return out  # type: ignore[return-value]
+
+    def _fill(self) -> None:
+        if not self.pending:
+            return
+        while self.pending and (self.free or len(self.slots) < self.capacity):
+            i = self.free.pop() if self.free else self._new_slot()
+            try:
+                self._load(i, self.pending.popleft())
+            except BaseException:
+                self.free.append(i)  # e.g. a genome that does not fit the task
+                raise
+        self.active.sort()
+        self._update_width()
+
+    def _load(self, i: int, job: _Job) -> None:
+        """Start `job` on slot `i`: network, reset, start pose, first readings."""
+        s = self.slots[i]
+        net = Network(job.genome)
+        # [theta | W], the very matrix Network.step multiplies with [1, o(t)]
+        s.wb = np.ascontiguousarray(np.concatenate((net.theta[:, None], net.W), axis=1))
+        s.nn = net.n_neurons - net.n_inputs
+        s.n1 = net.n_neurons + 1
+        if net.n_inputs != self.n_in or net.n_outputs != 2:
+            raise ValueError(f"genome has {net.n_inputs} inputs and {net.n_outputs} outputs; "
+                             f"task {self.spec.name} needs {self.n_in} and 2")
+        if s.nn > self._A.shape[1]:
+            self._resize(len(self.slots), s.nn)
+        self._S[i, 1:] = 0.0
+        self._bind(s, i)
+        pose, gain, offset, lgain = self._seed_tables(job.seed)
+        d, ep = s.data, self.episode
+        mujoco.mj_resetData(self.model, d)
+        ep.start(d, pose)
+        ep.sensors.read_rays(d)
+        readings = ep.ir.readings
+        if gain is not None:
+            self._prox[i] = readings(s.rays[None], gain[0][None], offset[0][None])[0]
+        else:
+            self._prox[i] = readings(s.rays[None])[0]
+        if self.sense_light:
+            lg = lgain[0][None] if lgain is not None else None
+            self._light[i] = ep.sensors.light_batch([d], s.sites[None], s.xmat[None],
+                                                    s.lamps[None], lg)[0]
+        else:
+            self._light[i] = LIGHT_DARK
+        self._hprox[i] = self._prox[i]  # before the first step, every "old" reading is this one
+        self._hlight[i] = self._light[i]
+        self._t[i] = 0
+        self._on[i] = 1
+        self._fitness[i] = 0.0
+        self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
+        s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
+        s.fail_at = -1
+        s.deadline = self._clock + self.spec.steps
+        self._deadline.setdefault(s.deadline, []).append(i)
+        self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
+        s.rec = None
+        if job.trace:
+            self._tracing += 1
+            s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
+                     "light": [self._light[i].copy()], "motors": [], "reward": [],
+                     "lamps": [ep.lamp_positions(d)], "odometry": [ep.odometry(d)],
+                     "wheel_ctrl": []}
+            ir = ep.draw_ir(episode_seed(job.seed))  # the episode's drawn IR sensors, (1, 8)
+            s.rec.update(ir_gain=[ir.gain], ir_floor=[ir.floor])
+        self.active.append(i)
+
+    # -- one control step of every active episode --------------------------------------------
+    def step(self) -> list[tuple[Hashable, RolloutResult]]:
+        """Advance every active episode one control step; return the episodes that ended."""
+        self._fill()
+        act = self.active
+        if not act:
+            return []
+        spec, ep, m = self.spec, self.episode, self.model
+        slots = self.slots
+        S = self._S
+        # network inputs of the whole batch, then one W @ [1, o] per network (as Network.step)
+        col = 1
+        prox, light = self._observed()
+        for group in spec.inputs:
+            if group == "proximity":
+                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
+            else:
+                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
+                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
+            col += N_SENSORS
+        dot = np.dot
+        for i in act:
+            s = slots[i]
+            dot(s.wb, s.x, out=s.a)
+        w = self._width
+        c0 = 1 + self.n_in
+        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+        # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
+        # wheel speeds, lamps
+        motors = S[:, c0:c0 + 2]
+        if not np.isfinite(motors).all():  # all rows: idle ones hold finite leftovers
+            self._fail_non_finite(act, motors)
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        speed = self._motion_noise(act, speed)
+        self._cmd = speed
+        speeds = speed.tolist()
+        if self._lamp_table:
+            tl = self._t.tolist()
+            for i in act:
+                slots[i].mocap[:] = self._lamp_table[tl[i]]
+        if self._lagged:
+            return self._step_lagged(act, motors, speeds)
+        step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
+        more = ep.substeps - 1
+        obstacle = ep._obstacle
+        floor_first = self._floor_first
+        safe = self._grid.safe
+        xa = ep.qpos_adr
+        ended: list[int] = []
+        term = spec.terminate_on_collision
+        for i in act:
+            s = slots[i]
+            d = s.data
+            c = s.ctrl
+            c[0], c[1] = speeds[i]
+            q = s.qpos
+            try:
+                # the contacts checked below are found at the start of the last substep:
+                # note where the robot is then
+                if more:
+                    step2(m, d)
+                    if more > 1:
+                        step(m, d, more - 1)
+                    x, y = q[xa], q[xa + 1]
+                    step(m, d, 1)
+                else:
+                    x, y = q[xa], q[xa + 1]
+                    step2(m, d)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                continue
+            if s.collided or not d.ncon or safe(x, y):
+                continue
+            con = d.contact
+            # a floor contact has the floor (a plane, the lowest geom type) as geom1
+            if floor_first and not any(con.geom1.tolist()):
+                continue
+            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+            if s.collided and term:
+                ended.append(i)
+        # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
+        opt = m.opt
+        flags = opt.disableflags
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in act:
+                s = slots[i]
+                try:
+                    step1(m, s.data)
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
+                # checks qpos and qvel right after the integration
+                w = s.warning
+                if s.failed or w[3] or w[4] or w[5]:
+                    s.failed = True
+                    ended.append(i)
+        finally:
+            opt.disableflags = flags
+        t = self._t
+        t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        one_seed = len(self._seeds) == 1
+        lgain = None
+        if one_seed:
+            _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
+            if gain is not None:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
+            else:
+                self._prox = ep.ir.readings(self._rays)
+        else:  # mixed seeds (incremental feeding): per-slot gains
+            self._prox = self._prox_mixed(act)
+        if self.sense_light:
+            self._sense_light(act, lgain)
+        if self._latency:
+            rows = np.arange(len(self.slots))
+            k = t % (self._latency + 1)
+            self._hprox[rows, k] = self._prox
+            self._hlight[rows, k] = self._light
+        reward = step_reward(ep.light_task, ep.weights, motors, self._light)
+        self._fitness += reward
+        if self._tracing:
+            for i in act:
+                if slots[i].rec is not None:
+                    self._record(slots[i], i, motors[i], reward[i])
+        if not ended:
+            return []
+        return self._finish(act, sorted(set(ended)))
+
+    def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
+        """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
+        its wheels get 0 (never a NaN control) and it ends after this step."""
+        for i in act:
+            if not np.isfinite(motors[i]).all():
+                motors[i] = 0.0
+                self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
+                self.slots[i].failed = True
+
+    def _step_lagged(self, act: list[int], motors: np.ndarray, speeds: list
+                     ) -> list[tuple[Hashable, RolloutResult]]:
+        """The physics and sensing of one control step in two MuJoCo calls per robot.
+
+        The split order of `step` ends a control step with a sensing `mj_step1` at the new
+        pose, so that the next network can read it. When the network acts on readings at
+        least one step old, the sensing can wait for the next control step's first physics
+        step: `mj_step` with sensors on (its `mj_step1` at p(t) casts the rays there) and then
+        the remaining substeps with sensors off. The C calls, their order and the state they
+        see are the same as the split order's; only the Python in between moved (ctrl does
+        not enter `mj_step1`), so every number is the same (tests/test_evaluator.py against
+        the composer task). The readings of p(t) therefore come out of step t, and an episode
+        that ends gets the final sensing `mj_step1` of the split order.
+        """
+        m, ep, slots = self.model, self.episode, self.slots
+        step, step1 = mujoco.mj_step, mujoco.mj_step1
+        more = ep.substeps - 1
+        xa = ep.qpos_adr
+        obstacle = ep._obstacle
+        floor_first = self._floor_first
+        grid = self._grid
+        cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
+        term = self.spec.terminate_on_collision
+        t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
+        tl = t.tolist()
+        tc = self._common_t()
+        ended: list[int] = []
+        skip: set[int] = set()  # no more physics this step (the split order had ended them)
+        opt = m.opt
+        flags = opt.disableflags
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in act:
+                s = slots[i]
+                c = s.cmv
+                c[0], c[1] = speeds[i]
+                try:
+                    step(m, s.data, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                    ended.append(i)
+                    skip.add(i)
+                    continue
+                w = s.wmv
+                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
+                    s.failed, s.fail_at = True, tl[i]
+                    ended.append(i)
+                    skip.add(i)
+                elif w[5] or s.failed:  # it ends after this step; like the split order, its
+                    s.failed = True  # physics and collision test go on until then
+                    ended.append(i)
+        finally:
+            opt.disableflags = flags
+        for i in act:
+            if skip and i in skip:
+                continue
+            s = slots[i]
+            d = s.data
+            q = s.qmv
+            try:
+                # the contacts checked below are found at the start of the last substep:
+                # note where the robot is then
+                if more > 1:
+                    step(m, d, more - 1)
+                x, y = q[xa], q[xa + 1]
+                step(m, d, 1)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                ended.append(i)
+                continue
+            w = s.wmv
+            if (w[3] or w[4] or w[5]) and not s.failed:
+                s.failed = True
+                ended.append(i)
+            if s.collided:
+                continue
+            u = (x - gx0) * ginv  # SafeGrid.safe, inline
+            v = (y - gx0) * ginv
+            if 0.0 <= u < gn and 0.0 <= v < gn and cells[int(u) * gn + int(v)] == 1:
+                continue
+            if not d.ncon:
+                continue
+            con = d.contact
+            # a floor contact has the floor (a plane, the lowest geom type) as geom1
+            if floor_first and not any(con.geom1.tolist()):
+                continue
+            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+            if s.collided and term:
+                ended.append(i)
+        # the readings of p(t), from the casts of this step's first mj_step1
+        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        if len(self._seeds) == 1:
+            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
+            if gain is None:
+                self._prox = ep.ir.readings(self._rays)
+            elif tc is not None:  # one row of gains for all (broadcast: the same products)
+                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
+            else:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
+        else:
+            self._prox = self._prox_mixed(act, t)
+        if tc is not None:
+            self._hprox[:, tc % (self._latency + 1)] = self._prox
+        else:
+            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
+        self._t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        reward = step_reward(False, ep.weights, motors, self._light)
+        self._fitness += reward
+        if self._tracing:
+            for i in act:
+                s = slots[i]
+                if s.rec is not None:
+                    if tl[i]:  # p(0)'s readings came with the reset
+                        s.rec["proximity"].append(self._prox[i].copy())
+                    self._record(s, i, motors[i], reward[i], prox=False)
+        if not ended:
+            return []
+        # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
+        finish = sorted(set(ended))
+        opt.disableflags = flags & ~_SENSOR_FLAG
+        try:
+            for i in finish:
+                s = slots[i]
+                if s.failed or s.job is None:
+                    continue
+                try:
+                    step1(m, s.data)
+                except mujoco.FatalError as exc:
+                    log.warning("MuJoCo error in a rollout: %s", exc)
+                    s.failed = True
+                    continue
+                w = s.wmv
+                if w[3] or w[4] or w[5]:
+                    s.failed = True
+                elif s.rec is not None:
+                    tn = int(self._t[i])
+                    _, gain, offset, _ = self._tables[s.job.seed]
+                    r = s.rays[None]
+                    last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                            else ep.ir.readings(r))
+                    s.rec["proximity"].append(last[0])
+        finally:
+            opt.disableflags = flags
+        return self._finish(act, finish)
+
+    def _finish(self, act: list[int], finish: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+        """The results of the slots `finish` (sorted) whose episodes ended this step; their
+        slots are freed and the active list shrinks."""
+        done: list[tuple[Hashable, RolloutResult]] = []
+        for i in finish:
+            s = self.slots[i]
+            if s.job is None:
+                continue
+            done.append((s.job.key, self._result(s, i)))
+            self._release(s, i)
+            self.free.append(i)
+        gone = set(finish)
+        self.active = [i for i in act if i not in gone]
+        self._update_width()
+        return done
+
+    def _release(self, s: _Slot, i: int) -> None:
+        """Free slot `i` (`s`) of a finished episode."""
+        seed = s.job.seed
+        n = self._seeds[seed] - 1
+        if n:
+            self._seeds[seed] = n
+        else:
+            del self._seeds[seed]
+        left = self._starts.pop(s.deadline) - 1
+        if left:
+            self._starts[s.deadline] = left
+        ends = self._deadline.get(s.deadline)
+        if ends is not None and i in ends:
+            ends.remove(i)
+        if s.rec is not None:
+            self._tracing -= 1
+        s.job, s.rec = None, None
+        self._t[i] = 0
+        self._on[i] = 0
+
+    def _update_width(self) -> None:
+        """Widest network among the active slots: tanh runs over that many columns only."""
+        self._width = max((self.slots[i].nn for i in self.active), default=1)
+
+    def _common_t(self) -> int | None:
+        """The step t of every active slot when they all started together (a generation's
+        batch does), else None: per-step tables are then one row for all, and the batch code
+        indexes with a scalar (the same numbers: idle rows are never read)."""
+        if len(self._starts) != 1:
+            return None
+        return self._clock - (next(iter(self._starts)) - self.spec.steps)
+
+    def _observed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, 8) proximity and light readings the networks act on: `latency` steps old."""
+        if not self._latency:
+            return self._prox, self._light
+        tc = self._common_t()
+        if tc is not None:
+            k = (tc - self._latency) % (self._latency + 1)
+            return self._hprox[:, k], self._hlight[:, k]
+        rows = np.arange(len(self.slots))
+        k = (self._t - self._latency) % (self._latency + 1)
+        return self._hprox[rows, k], self._hlight[rows, k]
+
+    def _motion_noise(self, act: list[int], speed: np.ndarray) -> np.ndarray:
+        """The commanded speeds (rows, 2) with each slot's motion noise of its step t."""
+        if len(self._seeds) == 1:  # one seed: its gains of every slot's step t in one take
+            gains = self._motor_gain[next(iter(self._seeds))]
+            if gains is None:
+                return speed
+            tc = self._common_t()
+            g = (gains[tc] if tc is not None
+                 else gains[np.minimum(self._t, len(gains) - 1)].T)  # (idle slots: t = 0)
+            vl = g[0] * speed[:, 0]  # motor_commands, term by term
+            vr = g[1] * speed[:, 1]
+            mean = (vl + vr) * 0.5
+            half = g[2] * ((vr - vl) * 0.5)
+            return np.stack((mean - half, mean + half), axis=-1)
+        tables = [self._motor.get(self.slots[i].job.seed) for i in act]
+        if all(tb is None for tb in tables):
+            return speed
+        noise = np.zeros((speed.shape[0], 3))
+        tl = self._t.tolist()
+        for i, tb in zip(act, tables, strict=True):
+            if tb is not None:
+                noise[i] = tb[tl[i]]
+        return motor_commands(speed, noise, self.episode.motor_level)
+
+    def _prox_mixed(self, act: list[int], t: np.ndarray | None = None) -> np.ndarray:
+        readings = self.episode.ir.readings
+        out = readings(self._rays)
+        tl = (self._t if t is None else t).tolist()
+        for i in act:
+            _, gain, offset, _ = self._tables[self.slots[i].job.seed]
+            if gain is not None:
+                out[i] = readings(self._rays[i:i + 1], gain[tl[i]][None], offset[tl[i]][None])[0]
+        return out
+
+    def _sense_light(self, act: list[int], lgain: np.ndarray | None) -> None:
+        slots = self.slots
+        sub = [slots[i] for i in act]
+        k = len(sub)
+        sites = np.concatenate([s.sites for s in sub]).reshape(k, -1, 3)
+        xmat = np.concatenate([s.xmat for s in sub]).reshape(k, -1, 9)
+        lamps = np.concatenate([s.lamps for s in sub]).reshape(k, -1, 3)
+        gain = None
+        if self.noise:
+            if lgain is not None:  # one seed for all
+                gain = lgain[self._t[act]]
+            else:
+                tl = self._t.tolist()
+                gain = np.stack([self._tables[s.job.seed][3][tl[i]]
+                                 for i, s in zip(act, sub, strict=True)])
+        self._light[act] = self.episode.sensors.light_batch([s.data for s in sub], sites, xmat,
+                                                            lamps, gain)
+
+    def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float,
+                prox: bool = True) -> None:
+        ep, d, rec = self.episode, s.data, s.rec
+        rec["pose"].append(ep.pose(d))
+        if prox:
+            rec["proximity"].append(self._prox[i].copy())
+        rec["light"].append(self._light[i].copy())
+        rec["motors"].append(motors.copy())
+        rec["reward"].append(reward)
+        rec["lamps"].append(ep.lamp_positions(d))
+        rec["odometry"].append(ep.odometry(d))
+        rec["wheel_ctrl"].append(self._cmd[i].copy())
+
+    def _result(self, s: _Slot, i: int) -> RolloutResult:
+        steps = int(self._t[i]) if s.fail_at < 0 else s.fail_at
+        if s.failed or not math.isfinite(self._fitness[i]):
+            return RolloutResult(worst_fitness(self.spec), steps, s.collided, True, s.start_pose)
+        res = RolloutResult(float(self._fitness[i]), steps, s.collided, False, s.start_pose)
+        if s.rec is not None:
+            res.trace = {k: np.asarray(v, dtype=float) for k, v in s.rec.items()}
+        return res

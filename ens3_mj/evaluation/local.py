@@ -1,0 +1,32 @@
+"""Population evaluation in this process, one batch: the reference the parallel evaluators
+must equal."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from ..config import TaskSpec
+from ..ens3.genome import Genome
+from .engine import DEFAULT_SLOTS, Lockstep
+from .pool import _maxrss_kb
+from .results import RolloutResult, _finished
+
+
+class LocalEvaluator:
+    """Evaluate in this process: the reference the parallel evaluators must equal."""
+
+    def __init__(self, spec: TaskSpec, noise: bool = True, slots: int = DEFAULT_SLOTS) -> None:
+        self.engine = Lockstep(spec, noise=noise, slots=slots)
+
+    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+        return _finished(self.engine.run(genomes, seed), seed)
+
+    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
+        return [r.fitness for r in self.run(genomes, seed)]
+
+    def stats(self) -> list[dict]:
+        return [{"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}]
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,53 @@
+"""What an evaluation gives back: the result of one rollout, the score of a failed one and the
+warning it logs, shared by the engine and every evaluator."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import TaskSpec
+from ..errors import UserError
+
+#: The name the evaluation has always logged under (ens3_mj.evaluator), so that filters and
+#: tests that listen for it keep hearing it after the split into a package.
+log = logging.getLogger("ens3_mj.evaluator")
+
+
+def worst_fitness(spec: TaskSpec) -> float:
+    """Score of a failed rollout: the lowest fitness the task can give."""
+    if spec.experiment == "obstacle":
+        return -2.0 * spec.steps
+    return 0.0
+
+
+@dataclass
+class RolloutResult:
+    fitness: float
+    steps: int
+    collided: bool
+    failed: bool = False
+    start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    trace: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _warn_failed(result: RolloutResult, seed: int) -> None:
+    log.warning("rollout went numerically unstable (non-finite physics, network outputs or "
+                "fitness) at step %d (seed %d); scored as failed (fitness %g)", result.steps,
+                seed, result.fitness)
+
+
+class WorkersDied(UserError, RuntimeError):
+    """Evaluation workers keep dying (out of memory, killed): one line, exit 2."""
+
+
+def _finished(results: Sequence[RolloutResult | None], seed: int) -> list[RolloutResult]:
+    """The collected results in genome order, with a warning for each failed rollout."""
+    out = [r for r in results if r is not None]
+    for r in out:
+        if r.failed:
+            _warn_failed(r, seed)
+    return out
