@@ -183,6 +183,12 @@ class Episode:
         self.reward = 0.0
         self.fitness = 0.0
 
+    @property
+    def obstacle_flags(self) -> list[bool]:
+        """Per geom id, whether it is a wall or an obstacle: a contact that involves one is a
+        collision. A plain list (cheap per-contact lookups), shared with the fast engine."""
+        return self._obstacle
+
     def _obstacle_names(self) -> list[str]:
         names = ["wall_north", "wall_south", "wall_east", "wall_west"]
         names += [f"obstacle{i}" for i in range(len(self.spec.arena.get("obstacles") or []))]

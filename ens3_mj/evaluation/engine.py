@@ -183,7 +183,7 @@ class Lockstep:
                             if ep.lamp_mocap >= 0 else [])
         self._grid = SafeGrid(spec, self.model, self._robot_root())
         # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
-        self._floor_first = not ep._obstacle[0]
+        self._floor_first = not ep.obstacle_flags[0]
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
         # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
         self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
@@ -403,7 +403,7 @@ class Lockstep:
             return self._step_lagged(act, motors, speeds)
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
-        obstacle = ep._obstacle
+        obstacle = ep.obstacle_flags
         floor_first = self._floor_first
         safe = self._grid.safe
         xa = ep.qpos_adr
@@ -519,7 +519,7 @@ class Lockstep:
         step, step1 = mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         xa = ep.qpos_adr
-        obstacle = ep._obstacle
+        obstacle = ep.obstacle_flags
         floor_first = self._floor_first
         grid = self._grid
         cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
