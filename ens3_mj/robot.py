@@ -16,10 +16,11 @@ class Khepera(composer.Entity):
                fan_deg: np.ndarray = FAN_DEG) -> None:
         self._mjcf_root = mjcf.from_path(str(model_path("khepera.xml")))
         self._mjcf_root.model = name
-        # The standalone file carries a free joint and global options so that it loads and
-        # simulates on its own; in an arena the attachment frame gets the free joint and the
-        # arena owns the options.
+        # The standalone file carries a free joint, global options and the `home` keyframe so
+        # that it loads and simulates on its own; in an arena the attachment frame gets the free
+        # joint, the arena owns the options and the episode computes the start pose.
         self._mjcf_root.find("joint", "root").remove()
+        self._mjcf_root.find("key", "home").remove()
         self._mjcf_root.option.timestep = None
         self._mjcf_root.option.integrator = None
         self._add_proximity_rays(fan_deg)

@@ -1,0 +1,96 @@
+"""The MJCF against its Python copies: robot dimensions, the timestep, the `home` keyframe and the
+visual/collision classes. The Python constants are read by code that never compiles the model
+(arena clearance, analysis, serial transfer), so these tests are what ties them to models/."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+import yaml
+
+from ens3_mj.analysis import AXLE, SPEED_UNIT
+from ens3_mj.arenas import ROBOT_RADIUS
+from ens3_mj.config import RobotSpec, load_spec
+from ens3_mj.episode import Episode
+from ens3_mj.evaluation.engine import compile_model
+from ens3_mj.paths import model_path, tasks_dir
+from ens3_mj.transfer.__main__ import AXLE_MM, MM_PER_PULSE
+
+ROBOT_GEOMS = ["chassis", "top_plate", "support_front", "support_rear", "nose", "wheel_left",
+               "wheel_right"]
+VISUAL = {"top_plate", "nose"}
+
+
+@pytest.fixture(scope="module")
+def robot() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(str(model_path("khepera.xml")))
+
+
+@pytest.fixture(scope="module")
+def episode() -> Episode:
+    spec = load_spec("obstacle")
+    return Episode(spec, compile_model(spec))
+
+
+def test_python_dimensions_match_compiled_model(robot):
+    assert robot.geom("chassis").size[0] == ROBOT_RADIUS
+    left, right = robot.body("wheel_left").pos, robot.body("wheel_right").pos
+    assert left[1] - right[1] == pytest.approx(AXLE, abs=1e-12)
+    assert AXLE_MM / 1000.0 == AXLE
+    radius = robot.geom("wheel_left").size[0]  # ellipsoid semi-axis along x: the rolling radius
+    assert robot.geom("wheel_right").size[0] == radius and left[2] == right[2] == radius
+    # the servo's gear turns Khepera speed units (one pulse of 1/12 mm per 10 ms) into rad/s of
+    # wheel speed: gear = units per rad/s = radius / rim speed of one unit
+    assert MM_PER_PULSE / 1000.0 / 0.010 == pytest.approx(SPEED_UNIT, rel=1e-12)
+    for i in range(robot.nu):
+        assert robot.actuator_gear[i, 0] == pytest.approx(radius / SPEED_UNIT, rel=1e-12)
+
+
+def test_odometry_counts_pulses_of_the_model_wheel(episode):
+    """Episode's encoders: one wheel turn is 2 pi r of rim travel, in 1/12 mm pulses."""
+    m = episode.model
+    radius = float(m.geom("khepera/wheel_left").size[0])
+    data = mujoco.MjData(m)
+    turns = np.array([3.0, -2.0])
+    data.qpos[episode.wheel_qpos] = 2 * np.pi * turns
+    pulses = 2 * np.pi * turns * radius / (MM_PER_PULSE / 1000.0)
+    assert episode.odometry(data) == tuple(int(round(p)) for p in pulses)
+
+
+def test_one_timestep_everywhere(robot):
+    arena = ET.parse(model_path("arena.xml")).getroot().find("option")
+    defaults = yaml.safe_load((tasks_dir() / "_defaults.yaml").read_text())
+    dt = robot.opt.timestep
+    assert float(arena.get("timestep")) == dt == RobotSpec().physics_timestep
+    assert defaults["robot"]["physics_timestep"] == dt
+    spec = load_spec("obstacle")
+    assert compile_model(spec).opt.timestep == spec.robot.physics_timestep == dt
+
+
+def test_home_keyframe_is_the_computed_rest_pose(robot, episode):
+    home = robot.key("home")
+    assert home.qpos[2] == pytest.approx(episode.rest_z, abs=1e-6)
+    np.testing.assert_array_equal(home.qpos[[0, 1, 3, 4, 5, 6, 7, 8]], [0, 0, 1, 0, 0, 0, 0, 0])
+    # standing from `home` on the scene's floor, the robot stays put
+    scene = mujoco.MjModel.from_xml_path(str(model_path("scene.xml")))
+    data = mujoco.MjData(scene)
+    mujoco.mj_resetDataKeyframe(scene, data, scene.key("home").id)
+    mujoco.mj_step(scene, data, 50)
+    assert abs(data.qpos[2] - home.qpos[2]) < 2e-5 and np.hypot(*data.qpos[:2]) < 1e-5
+    # in an arena the episode computes the start pose: no keyframe comes along
+    assert episode.model.nkey == 0
+
+
+def test_visual_geoms_never_collide_and_colours_are_materials(robot):
+    for name in ROBOT_GEOMS:
+        g = robot.geom(name)
+        touches = (g.contype[0], g.conaffinity[0]) != (0, 0)
+        assert touches == (name not in VISUAL), name
+        assert g.matid[0] >= 0, f"{name} has no material"
+    root = ET.parse(model_path("khepera.xml")).getroot()
+    inline = [e.get("name") or e.tag for e in root.iter() if e.tag in ("geom", "site")
+              and e.get("rgba") is not None]
+    assert inline == []
