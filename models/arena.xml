@@ -2,7 +2,9 @@
      Global options live here: the robot model is attached into it. -->
 <mujoco model="arena">
   <compiler angle="degree" autolimits="true"/>
-  <!-- timestep is set from the task's robot.physics_timestep; implicitfast for velocity servos -->
+  <!-- timestep: the task sets it from robot.physics_timestep; 0.02 s is that key's default, as in
+       models/khepera.xml and tasks/_defaults.yaml (tests/test_model.py keeps the copies equal).
+       implicitfast for velocity servos -->
   <option timestep="0.02" integrator="implicitfast" cone="pyramidal">
     <!-- sensors are evaluated once per control step by ens3_mj.sensors, not every mj_step;
          island off: one small robot gains nothing from constraint islands, and the same
