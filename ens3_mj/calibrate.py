@@ -183,7 +183,11 @@ def plot(path: str, robots: int = 200) -> None:
           title="Ambient light (500 = dark)")
     b.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    try:
+        fig.savefig(path, dpi=100)
+    except OSError as exc:
+        raise UserError(f"plot={path}: cannot write it ({exc.strerror or exc}); give a path in "
+                        "an existing, writable folder") from None
 
 
 PROX_KEYS = ("robots", "ir_model")

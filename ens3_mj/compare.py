@@ -393,7 +393,9 @@ def report(summaries: list[dict[str, Any]], a: Args, started: str, elapsed: floa
 
 def main(argv: list[str]) -> int:
     if any(x in ("-h", "--help", "help") for x in argv):
-        print(__doc__)
+        from .cli import emit
+
+        emit(__doc__)  # ends quietly in a pipe (| head)
         return 0
     from .ens3.genome import atomic_write_text
 

@@ -48,7 +48,12 @@ def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
     except RecursionError:
         raise UserError("an override is nested too deeply; simplify it") from None
     except (HydraException, OmegaConfBaseException) as exc:
-        raise UserError(f"bad override: {_one_line(exc)} (see --help for the keys)") from None
+        text = _one_line(exc)
+        if "To append to your config use +" in text:  # Hydra's hint: a new key, which the
+            key = text.split("'")[1] if "'" in text else text  # schema refuses anyway
+            raise UserError(f"unknown key {key!r}; check the spelling (see --help for the "
+                            "keys)") from None
+        raise UserError(f"bad override: {text} (see --help for the keys)") from None
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.set_struct(cfg, False)

@@ -118,6 +118,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
     if help_:
         return print_help(task or "light")
     if resume is not None:
+        claim = False
         run = RunDir(Path(resume))
         cfg = run.load_config()
         lock.acquire(run.path, create=False)
@@ -135,7 +136,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
         check_fingerprint(ck, fingerprint, run.config_file, RESUME_KEYS)
     else:
         cfg = to_dict(compose("light" if task is None else task, overrides))
-        claim = not cfg.get("out")
+        claim = not cfg.get("out")  # the default folder, made by this run
         out = cfg.get("out") or str(runinfo.default_out(cfg["task"], cfg["seed"]))
         cfg["out"] = out
         check_config(cfg)
@@ -166,6 +167,10 @@ def _main(argv: list[str], lock: RunLock) -> int:
             raise UserError(f"checkpoint {run.checkpoint} holds a bad state ({exc}); the "
                             "checkpoint is corrupt: restore it or start a new run") from None
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
+        if algo.generation >= int(cfg["generations"]):  # nothing to run: write nothing either
+            emit(f"{run.path} has finished its {algo.generation} generations; nothing to "
+                 f"resume (add generations=N with N > {algo.generation} to go on)")
+            return 0
     typed = [a for a in argv if not a.startswith(("task=", "resume="))]
     emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
                           int(cfg["workers"]) or runinfo.cores()))
@@ -177,7 +182,32 @@ def _main(argv: list[str], lock: RunLock) -> int:
                                      runinfo.resumed_entry(argv)]
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
     _writing(run, "config.yaml", run.create, cfg)
-    return evolve(cfg, spec, algo, run, history, timing, best)
+    if ck is not None or not claim:
+        return evolve(cfg, spec, algo, run, history, timing, best)
+    try:
+        code = evolve(cfg, spec, algo, run, history, timing, best)
+    except BaseException:
+        _abandon(run)
+        raise
+    if code != 0:
+        _abandon(run)
+    return code
+
+
+def _abandon(run: RunDir) -> None:
+    """A default folder whose run ended before its first checkpoint (a refused Ray address,
+    Ctrl-C in generation 0) is removed again, so the next run gets the default name and the
+    README's paths, not an empty folder."""
+    if run.checkpoint.exists():
+        return
+    for f in [run.config_file, run.path / "summary.png", *run.path.glob("recording*.rrd"),
+              run.lock_file]:
+        f.unlink(missing_ok=True)
+    for d in (run.genomes, run.path):
+        try:
+            d.rmdir()  # only when empty: anything else stays
+        except OSError:
+            pass
 
 
 def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
@@ -204,7 +234,12 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
     if algo.generation < generations:
         emit(f"evaluating generation {algo.generation}: {algo.population_size} networks x "
              f"{spec.steps} steps each (a line per finished generation follows)")
-    evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"], cfg.get("ray_address"))
+    try:
+        evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"],
+                                   cfg.get("ray_address"))
+    except BaseException:
+        recorder.close()  # a refused Ray address: the recording is closed, not left to exit
+        raise
     replays = BackgroundReplays(spec, recorder.log_replay) if recorder.replay_every else None
     t_start = time.perf_counter()
     done_here = 0
@@ -233,7 +268,8 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
                                        per_gen * (generations - algo.generation)))
     except KeyboardInterrupt:
         if run.checkpoint.exists():
-            print(f"\ninterrupted: generation {algo.generation} is checkpointed; continue with "
+            print(f"\ninterrupted: checkpointed after generation {algo.generation - 1} (as in "
+                  "history.csv); continue with "
                   f"{runinfo.tool('python')} -m ens3_mj.evolve resume={run.path}",
                   file=sys.stderr)
         else:

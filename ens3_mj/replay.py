@@ -190,7 +190,9 @@ def main(argv: list[str]) -> int:
         out = args.run_dir / f"{stem}.rrd"
     record(spec, genome, seed, args.starts, out, args.spawn,
            source=f"{genome_file} (generation {generation if generation is not None else '?'})")
-    print(f"wrote {out}; open it with: rerun {out}", file=sys.stderr)
+    from .runinfo import tool
+
+    print(f"wrote {out}; open it with: {tool('rerun')} {out}", file=sys.stderr)
     return 0
 
 

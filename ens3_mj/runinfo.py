@@ -206,7 +206,10 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
         "next:",
     ]
     if recording is not None:
-        lines.append(f"  open the recording:   {tool('rerun')} {_shown(recording)}")
+        shown = _shown(recording)
+        if recording.name != "recording.rrd":  # a resume's part: the parts are one recording
+            shown = _shown(recording.parent / "recording") + "*.rrd"  # (docs/rerun.md)
+        lines.append(f"  open the recording:   {tool('rerun')} {shown}")
     lines += [
         f"  replay the best:      {py} -m ens3_mj.replay {run} starts=5",
         f"  check on a (virtual) Khepera: {py} -m ens3_mj.transfer check "

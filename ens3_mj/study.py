@@ -506,7 +506,9 @@ def parse(argv: list[str]) -> Settings:
 
 def main(argv: list[str]) -> int:
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+        from .cli import emit
+
+        emit(__doc__)  # ends quietly in a pipe (| head)
         return 0
     s = parse(argv)
     grid = load_grid(s.grid)

@@ -255,7 +255,7 @@ CASES: list[tuple] = [
     ("experiment-foo", E, [*SMALL, "experiment=swim", OUT], None, 2, "experiment='swim'"),
     ("out-empty", E, [*SMALL, "out="], None, 2, "out='' must be a non-empty string"),
     ("override-syntax", E, [*SMALL, "seed==", OUT], None, 2, "bad override"),
-    ("override-unknown", E, [*SMALL, "nonsense=3", OUT], None, 2, "Could not override"),
+    ("override-unknown", E, [*SMALL, "nonsense=3", OUT], None, 2, "unknown key 'nonsense'"),
     ("option-unknown", E, ["--fast", OUT], None, 2, "unknown option '--fast'"),
     # -- the run folder ----------------------------------------------------------------------
     ("existing-run", E, [*SMALL, OUT], None, 2, "already holds a run"),

@@ -121,7 +121,7 @@ def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path):
     (["task=swimming"], "unknown task 'swimming'; known tasks:"),
     (["task=light", "population=1"], "population=1 must be a whole number in [2,"),
     (["task=light", "seed=="], "bad override"),
-    (["task=light", "nonsense=3"], "bad override: Could not override 'nonsense'"),
+    (["task=light", "nonsense=3"], "unknown key 'nonsense'"),
     (["resume=/nonexistent/run"], "holds no run"),
 ])
 def test_bad_input_one_line_exit_2(args, message):

@@ -250,3 +250,24 @@ def test_readme_main_command_at_full_scale_then_the_suite(tmp_path):
     """The README's main command with its real population, episode length, workers and
     recording, only 3 of its 50 generations (a few minutes on 2 cores)."""
     _readme_sequence(_copy_repository(tmp_path / "repo"), ["task=light", "generations=3"])
+
+
+def test_a_refused_start_leaves_no_default_folder_and_a_finished_resume_writes_nothing(
+        tmp_path, capsys):
+    # a run that ends before its first checkpoint (here a Ray address nobody answers) removes
+    # the default folder it claimed, so the next run gets runs/light-seed0 as the README says
+    from ens3_mj.errors import UserError
+
+    os.chdir(tmp_path)
+
+    with pytest.raises(UserError, match="no Ray cluster answers"):
+        main([*TINY[:-1], "generations=1", "evaluator=ray", "ray_address=127.0.0.1:1"])
+    assert not (tmp_path / "runs" / "light-seed0").exists()
+    assert main([*TINY, "generations=1"]) == 0
+    run = tmp_path / "runs" / "light-seed0"
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    capsys.readouterr()
+    assert main(["resume=runs/light-seed0"]) == 0  # finished: nothing to run, nothing written
+    assert "has finished its 1 generations; nothing to resume" in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+    assert not list(run.glob("recording_part*.rrd"))

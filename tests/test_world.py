@@ -241,3 +241,11 @@ def test_composer_task_refuses_non_finite_actions():
     env.step([0.5, 0.5])
     with pytest.raises(ValueError, match="non-finite motor signals"):
         env.step([float("nan"), 0.5])
+
+
+def test_calibrate_plot_to_an_unwritable_path_is_one_user_error(tmp_path):
+    from ens3_mj.calibrate import main as calibrate
+    from ens3_mj.errors import UserError
+
+    with pytest.raises(UserError, match="cannot write it"):
+        calibrate([f"plot={tmp_path / 'missing' / 'x.png'}", "robots=2"])
