@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -311,19 +310,11 @@ def figures(summaries: list[dict[str, Any]], a: Args) -> None:
     plt.close(fig)
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def report(summaries: list[dict[str, Any]], a: Args, started: str, elapsed: float) -> str:
+    from .bench import cpu_model
+
     lines = ["# ENS3, NEAT and CMA-ES on the same tasks", "",
-             f"Written by `python -m ens3_mj.compare` ({started}; {_cpu()}, {os.cpu_count()} "
+             f"Written by `python -m ens3_mj.compare` ({started}; {cpu_model()}, {os.cpu_count()} "
              f"cores). Runs: `{a.out / 'runs'}`; tasks {', '.join(a.tasks)}; seeds "
              f"{', '.join(map(str, a.seeds))}; extra settings: "
              f"{' '.join(a.overrides) or 'none (the tasks defaults)'}.", "",

@@ -62,6 +62,12 @@ def own_episode_seed(seed: int, generation: int) -> int:
     return int(rng.integers(0, SEED_LIMIT))
 
 
+def configured_episode_seeds(cfg: Mapping[str, Any]) -> list[int] | None:
+    """The episode seeds `episodes_from` names (a finished run's), or None: drawn per generation."""
+    src = cfg.get("episodes_from")
+    return episode_seeds_from(src, int(cfg["generations"])) if src else None
+
+
 def episode_seeds_from(run: str | Path, generations: int) -> list[int]:
     """The per-generation episode seeds of a finished run (its history.csv), for a comparison
     with the same start poses and noise as that run."""

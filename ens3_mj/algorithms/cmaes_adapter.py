@@ -29,10 +29,10 @@ from ..ens3.genome import Genome
 from ..errors import UserError
 from .base import (
     check_section,
+    configured_episode_seeds,
     costs_of,
     decode,
     encode,
-    episode_seeds_from,
     make_result,
     own_episode_seed,
 )
@@ -104,9 +104,7 @@ class CMAESAlgorithm:
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], inputs: list[str],
                     outputs: list[str]) -> CMAESAlgorithm:
-        src = cfg.get("episodes_from")
-        seeds = episode_seeds_from(src, int(cfg["generations"])) if src else None
-        return cls(cfg, inputs, outputs, seeds)
+        return cls(cfg, inputs, outputs, configured_episode_seeds(cfg))
 
     @property
     def population_size(self) -> int:

@@ -42,7 +42,13 @@ from neat.species import Species
 from ..ens3.algorithm import GenerationResult
 from ..ens3.genome import Genome
 from ..errors import UserError
-from .base import check_section, costs_of, episode_seeds_from, make_result, own_episode_seed
+from .base import (
+    check_section,
+    configured_episode_seeds,
+    costs_of,
+    make_result,
+    own_episode_seed,
+)
 
 STATE_FORMAT = "ens3-mj-neat-state"
 STATE_VERSION = 1
@@ -288,9 +294,7 @@ class NEATAlgorithm:
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], inputs: list[str],
                     outputs: list[str]) -> NEATAlgorithm:
-        src = cfg.get("episodes_from")
-        seeds = episode_seeds_from(src, int(cfg["generations"])) if src else None
-        return cls(cfg, inputs, outputs, seeds)
+        return cls(cfg, inputs, outputs, configured_episode_seeds(cfg))
 
     @contextmanager
     def _library_random(self) -> Iterator[None]:
