@@ -36,35 +36,36 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .arenas import ROBOT_RADIUS, clearance_many
 from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network, bistable_interval
 from .episode import Episode
 from .evaluator import Rollout, RolloutResult, compile_model, network_inputs
+from .layout import ArenaLayout, as_layout
+from .robot import PULSES_PER_M, SPEED_PERIOD, dimensions
 from .rundir import RunDir
 from .sensors import scale_light
 
 #: Rim speed of one Khepera speed unit (1 pulse of 1/12 mm per 10 ms), m/s.
-SPEED_UNIT = 0.001 / 12 / 0.010
-AXLE = 0.052  # m, wheel separation (models/khepera.xml)
+SPEED_UNIT = 1.0 / PULSES_PER_M / SPEED_PERIOD
 REFERENCES = Path(__file__).resolve().parent / "references"
 
 GROUP_PREFIX = {"proximity": "ir", "light": "ls"}
 
 
-def free_cells(arena: dict, cell: float = 0.05) -> np.ndarray:
+def free_cells(arena: ArenaLayout | dict, cell: float = 0.05) -> np.ndarray:
     """Centres (k, 2) of the grid cells where the robot's centre fits."""
-    half = float(arena.get("size", 1.0)) / 2
+    lay = as_layout(arena)
+    half = lay.half
     centres = np.arange(-half + cell / 2, half, cell)
     grid = np.array([(x, y) for x in centres for y in centres])
-    return grid[clearance_many(arena, grid) > ROBOT_RADIUS]
+    return grid[lay.clearance_many(grid) > dimensions().body_radius]
 
 
-def coverage(path_xy: np.ndarray, arena: dict, cell: float = 0.05) -> float:
+def coverage(path_xy: np.ndarray, arena: ArenaLayout | dict, cell: float = 0.05) -> float:
     """Fraction of free cells (of side `cell` m) that the path's points fall into."""
     free = free_cells(arena, cell)
-    half = float(arena.get("size", 1.0)) / 2
+    half = as_layout(arena).half
     index = lambda p: (np.floor((p + half) / cell)).astype(int)  # noqa: E731
     free_idx = {tuple(i) for i in index(free)}
     visited = {tuple(i) for i in index(np.asarray(path_xy)[:, :2])}
@@ -180,7 +181,7 @@ def light_profile(spec: TaskSpec, distances: np.ndarray, bearing: float = 0.0) -
     model = compile_model(spec)
     data = mujoco.MjData(model)
     ep = Episode(spec, model, noise=False)
-    x, y = spec.arena["lamps"][0]["pos"]
+    x, y = spec.layout.lamps[0].pos
     out = []
     for r in np.asarray(distances, dtype=float):
         # heading 0 (+x); the lamp at angle `bearing` from the robot
@@ -196,7 +197,8 @@ def circling_optimum(spec: TaskSpec, radii: np.ndarray) -> tuple[float, np.ndarr
     alpha * M + beta * (1 - dM) + gamma * light_profile(r, 90 deg), the better side taken."""
     radii = np.asarray(radii, dtype=float)
     alpha, beta, gamma = (spec.fitness.get(k, 0.0) for k in ("alpha", "beta", "gamma"))
-    inner = np.clip((radii - AXLE / 2) / (radii + AXLE / 2), -1.0, 1.0)
+    axle = dimensions().axle
+    inner = np.clip((radii - axle / 2) / (radii + axle / 2), -1.0, 1.0)
     light = np.maximum(light_profile(spec, radii, math.pi / 2),
                        light_profile(spec, radii, -math.pi / 2))
     f2 = alpha * (1 + np.abs(inner)) + beta * (1 - (1 - np.abs(inner))) + gamma * light
@@ -211,19 +213,20 @@ def backwards_share(motors: np.ndarray) -> float:
 
 # -- claim 1: exploration ----------------------------------------------------------------------
 
-def coverage_at(path_xy: np.ndarray, arena: dict, horizons: Sequence[int],
+def coverage_at(path_xy: np.ndarray, arena: ArenaLayout | dict, horizons: Sequence[int],
                 cell: float = 0.05) -> list[float]:
     """`coverage` of the first `h` control steps of the path (pose 0 = the start) for each h."""
     p = np.asarray(path_xy)
-    return [coverage(p[: h + 1], arena, cell) for h in horizons]
+    lay = as_layout(arena)
+    return [coverage(p[: h + 1], lay, cell) for h in horizons]
 
 
-def mean_clearance(path_xy: np.ndarray, arena: dict) -> float:
+def mean_clearance(path_xy: np.ndarray, arena: ArenaLayout | dict) -> float:
     """Mean distance (m) from the robot's centre to the nearest wall or obstacle surface."""
-    return float(np.mean(clearance_many(arena, np.asarray(path_xy)[:, :2])))
+    return float(np.mean(as_layout(arena).clearance_many(np.asarray(path_xy)[:, :2])))
 
 
-def ideal_sweep(arena: dict, step_m: float, cell: float = 0.05
+def ideal_sweep(arena: ArenaLayout | dict, step_m: float, cell: float = 0.05
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Coverage curve (control steps, coverage) of a near-ideal sweep with the true map: from
     the bottom-left free cell, always on to the nearest unvisited free cell along the
@@ -233,7 +236,7 @@ def ideal_sweep(arena: dict, step_m: float, cell: float = 0.05
     (a strict row-by-row boustrophedon needs about 45 % more steps to 70 % in the obstacle
     arena, its rows being cut by the obstacles)."""
     free = free_cells(arena, cell)
-    half = float(arena.get("size", 1.0)) / 2
+    half = as_layout(arena).half
     cells = {tuple(i) for i in np.floor((free + half) / cell).astype(int)}
     here = min(cells, key=lambda c: (c[1], c[0]))
     visited = {here}
@@ -296,8 +299,8 @@ def exploration(genome: Genome, spec: TaskSpec, starts: int = 10,
     for s, r, lr in zip(seeds, scored, Rollout(long).run_starts(genome, seeds, trace=True),
                         strict=True):
         pose = lr.trace["pose"]
-        out.append(Exploration(s, r.fitness, r.collided, coverage_at(pose, spec.arena, horizons),
-                               lr.collided, mean_clearance(pose, spec.arena),
+        out.append(Exploration(s, r.fitness, r.collided, coverage_at(pose, spec.layout, horizons),
+                               lr.collided, mean_clearance(pose, spec.layout),
                                backwards_share(lr.trace["motors"]), pose))
     return out
 

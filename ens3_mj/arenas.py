@@ -1,124 +1,122 @@
-"""Arenas: a walled square with obstacles and lamps, built from the task config's `arena` block.
+"""Arenas: a walled square with obstacles and lamps, built from an `ArenaLayout` (ens3_mj.layout).
 
 Geom groups: 0 = arena geoms the IR and light rays see (floor, walls, obstacles), 1 = lamp bulbs
 (visual only: they neither collide nor block rays). Lamps are bodies named `lamp<i>` holding a
 bulb geom and a MuJoCo <light>; a moving lamp is a mocap body.
+
+The arena exposes its parts as dm_control's `Floor` exposes `ground_geoms`: `ground_geoms`,
+`wall_geoms`, `obstacle_geoms` (walls and obstacles: what a contact with counts as a collision)
+and `lamp_bodies`; a task finds them in the compiled model through `physics.bind`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from dm_control import composer
+from dm_control import composer, mjcf
 
+from .layout import ArenaLayout, Box, Cylinder, as_layout
 from .paths import model_path
-
-ROBOT_RADIUS = 0.0275  # m
+from .robot import dimensions
 
 
 class KheperaArena(composer.Arena):
     """The walled square arena of the paper's experiments."""
 
-    def _build(self, spec: dict[str, Any], name: str = "arena") -> None:  # type: ignore[override]
+    def _build(self, layout: ArenaLayout | Mapping[str, Any],  # type: ignore[override]
+               name: str = "arena") -> None:
         super()._build(name=name, xml_path=str(model_path("arena.xml")))
-        self.spec = spec
-        size = float(spec.get("size", 1.0))
-        h = float(spec.get("wall_height", 0.05))
-        t = float(spec.get("wall_thickness", 0.02))
+        self.layout = lay = as_layout(layout)
+        h = lay.wall_height
         wb = self.mjcf_model.worldbody
-        wb.add("geom", name="floor", type="plane", size=[size, size, 0.05], material="floor",
-               group=0)
-        half = size / 2
-        for wname, pos, hs in (
-            ("wall_north", [0, half + t / 2, h / 2], [half + t, t / 2, h / 2]),
-            ("wall_south", [0, -half - t / 2, h / 2], [half + t, t / 2, h / 2]),
-            ("wall_east", [half + t / 2, 0, h / 2], [t / 2, half, h / 2]),
-            ("wall_west", [-half - t / 2, 0, h / 2], [t / 2, half, h / 2]),
-        ):
-            wb.add("geom", name=wname, type="box", pos=pos, size=hs, material="wall", group=0)
-        self.obstacle_names = [g for g in ("wall_north", "wall_south", "wall_east", "wall_west")]
-        for i, ob in enumerate(spec.get("obstacles") or []):
-            gname = f"obstacle{i}"
-            x, y = ob["pos"]
-            if ob["shape"] == "box":
-                hx, hy = ob["size"]
-                wb.add("geom", name=gname, type="box", pos=[x, y, h / 2], size=[hx, hy, h / 2],
-                       euler=[0, 0, float(ob.get("yaw", 0.0))], material="obstacle", group=0)
-            elif ob["shape"] == "cylinder":
-                wb.add("geom", name=gname, type="cylinder", pos=[x, y, h / 2],
-                       size=[ob["radius"], h / 2], material="obstacle", group=0)
-            else:
-                raise ValueError(f"obstacle {i}: shape {ob['shape']!r} is not box or cylinder")
-            self.obstacle_names.append(gname)
-        self.lamp_names = []
-        moving = spec.get("lamp_motion") is not None
-        for i, lamp in enumerate(spec.get("lamps") or []):
-            x, y = lamp["pos"]
-            z = float(lamp.get("height", 0.04))
-            body = wb.add("body", name=f"lamp{i}", pos=[x, y, z], mocap=moving and i == 0)
-            body.add("geom", name=f"bulb{i}", type="sphere", size=[0.012], material="bulb",
+        self._ground_geoms = (wb.add("geom", name="floor", type="plane",
+                                     size=[lay.size, lay.size, 0.05], material="floor", group=0),)
+        self._wall_geoms = tuple(wb.add("geom", name=w.name, type="box", pos=list(w.pos),
+                                        size=list(w.half_size), material="wall", group=0)
+                                 for w in lay.walls)
+        obstacles = []
+        for ob in lay.obstacles:
+            x, y = ob.pos
+            if isinstance(ob, Box):
+                hx, hy = ob.half_size
+                obstacles.append(wb.add("geom", name=ob.name, type="box", pos=[x, y, h / 2],
+                                        size=[hx, hy, h / 2], euler=[0, 0, ob.yaw],
+                                        material="obstacle", group=0))
+            elif isinstance(ob, Cylinder):
+                obstacles.append(wb.add("geom", name=ob.name, type="cylinder", pos=[x, y, h / 2],
+                                        size=[ob.radius, h / 2], material="obstacle", group=0))
+        self._obstacle_geoms = self._wall_geoms + tuple(obstacles)
+        lamps = []
+        for i, lamp in enumerate(lay.lamps):
+            x, y = lamp.pos
+            body = wb.add("body", name=lamp.name, pos=[x, y, lamp.height],
+                          mocap=lay.moving_lamp and i == 0)
+            body.add("geom", name=lamp.bulb, type="sphere", size=[0.012], material="bulb",
                      contype=0, conaffinity=0, group=1)
-            body.add("light", name=f"lamp{i}", pos=[0, 0, 0], dir=[0, 0, -1],
+            body.add("light", name=lamp.name, pos=[0, 0, 0], dir=[0, 0, -1],
                      diffuse=[0.9, 0.85, 0.5], attenuation=[1, 0, 8], cutoff=90, castshadow=False)
-            self.lamp_names.append(f"lamp{i}")
+            lamps.append(body)
+        self._lamp_bodies = tuple(lamps)
+
+    @property
+    def ground_geoms(self) -> tuple[mjcf.Element, ...]:
+        """The floor."""
+        return self._ground_geoms
+
+    @property
+    def wall_geoms(self) -> tuple[mjcf.Element, ...]:
+        return self._wall_geoms
+
+    @property
+    def obstacle_geoms(self) -> tuple[mjcf.Element, ...]:
+        """Walls and obstacles, in the layout's order: a contact with one is a collision."""
+        return self._obstacle_geoms
+
+    @property
+    def lamp_bodies(self) -> tuple[mjcf.Element, ...]:
+        """One body per lamp (lamp 0 a mocap body when it moves)."""
+        return self._lamp_bodies
+
+    @property
+    def obstacle_names(self) -> list[str]:
+        return [g.name for g in self._obstacle_geoms]
+
+    @property
+    def lamp_names(self) -> list[str]:
+        return [b.name for b in self._lamp_bodies]
 
 
-def lamp_position(spec: dict[str, Any], index: int, t: float) -> np.ndarray:
+def lamp_position(arena: ArenaLayout | Mapping[str, Any], index: int, t: float) -> np.ndarray:
     """Lamp `index` at time `t` s: fixed, or lamp 0 circling the centre when `lamp_motion`."""
-    lamp = spec["lamps"][index]
-    z = float(lamp.get("height", 0.04))
-    motion = spec.get("lamp_motion")
-    if motion is not None and index == 0:
-        x0, y0 = lamp["pos"]
-        r = float(motion["radius"])
-        phase0 = math.atan2(y0, x0)
-        w = 2 * math.pi / float(motion["period"])
-        return np.array([r * math.cos(phase0 + w * t), r * math.sin(phase0 + w * t), z])
-    return np.array([lamp["pos"][0], lamp["pos"][1], z])
+    return as_layout(arena).lamp_position(index, t)
 
 
-def clearance_many(spec: dict[str, Any], xy: np.ndarray) -> np.ndarray:
+def clearance_many(arena: ArenaLayout | Mapping[str, Any], xy: np.ndarray) -> np.ndarray:
     """Free distance (m) from each point of `xy` (n, 2) to the nearest wall or obstacle surface."""
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    x, y = xy[:, 0], xy[:, 1]
-    half = float(spec.get("size", 1.0)) / 2
-    best = np.minimum(half - np.abs(x), half - np.abs(y))
-    for ob in spec.get("obstacles") or []:
-        ox, oy = ob["pos"]
-        if ob["shape"] == "cylinder":
-            d = np.hypot(x - ox, y - oy) - float(ob["radius"])
-        else:
-            yaw = math.radians(float(ob.get("yaw", 0.0)))
-            c, s = math.cos(yaw), math.sin(yaw)
-            lx = c * (x - ox) + s * (y - oy)
-            ly = -s * (x - ox) + c * (y - oy)
-            hx, hy = ob["size"]
-            qx, qy = np.abs(lx) - hx, np.abs(ly) - hy
-            d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(
-                np.maximum(qx, qy), 0.0)
-        best = np.minimum(best, d)
-    return best
+    return as_layout(arena).clearance_many(xy)
 
 
-def clearance(spec: dict[str, Any], x: float, y: float) -> float:
+def clearance(arena: ArenaLayout | Mapping[str, Any], x: float, y: float) -> float:
     """Free distance (m) from the point (x, y) to the nearest wall or obstacle surface."""
-    return float(clearance_many(spec, np.array([[x, y]]))[0])
+    return as_layout(arena).clearance(x, y)
 
 
-def sample_start_pose(spec: dict[str, Any], rng: np.random.Generator,
+def sample_start_pose(arena: ArenaLayout | Mapping[str, Any], rng: np.random.Generator,
                       margin: float = 0.03) -> tuple[float, float, float]:
     """A collision-free start (x, y, yaw) drawn uniformly; `margin` m of free space around."""
-    half = float(spec.get("size", 1.0)) / 2
-    min_lamp = float(spec.get("min_lamp_distance", 0.0))
-    lamps = [lamp_position(spec, i, 0.0) for i in range(len(spec.get("lamps") or []))]
+    lay = as_layout(arena)
+    half = lay.half
+    radius = dimensions().body_radius
+    lamps = [lay.lamp_position(i, 0.0) for i in range(len(lay.lamps))]
     for _ in range(10000):
         x, y = rng.uniform(-half, half, size=2)
         yaw = rng.uniform(-math.pi, math.pi)
-        if clearance(spec, x, y) < ROBOT_RADIUS + margin:
+        if lay.clearance(x, y) < radius + margin:
             continue
-        if any(math.hypot(x - p[0], y - p[1]) < min_lamp for p in lamps):
+        if any(math.hypot(x - p[0], y - p[1]) < lay.min_lamp_distance for p in lamps):
             continue
         return float(x), float(y), float(yaw)
     raise ValueError("no collision-free start pose found: the arena is too crowded")

@@ -27,10 +27,12 @@ from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
 from .evaluator import compile_model
+from .robot import dimensions
 from .sensors import LIGHT_TABLE_MM, LIGHT_TABLE_READING
 
 SENSOR = 2  # front sensor, left of centre: heading 0, 27 mm ahead of the robot's centre
-SENSOR_X = 0.027
+SENSOR_X, SENSOR_Y, _ = dimensions().sites[f"ir{SENSOR}"]  # m, in the robot frame
+LS_Z = dimensions().sites[f"ls{SENSOR}"][2]  # m: height of the light sensor
 WALL_X = 0.5  # m: face of the calibration wall
 BAND_MM = list(range(0, 91, 10))
 PROX_MM = [5, 8, 10, 15, 20, 25, 30, 35, 40, 50, 60, 70, 80, 90, 100, 110, 120, 130]
@@ -96,15 +98,15 @@ def proximity_curve(distances_mm: list[float], ir_model: str | None = None) -> n
     ep, data = _wall_episode(ir_model, noise=False)
     out = []
     for d in distances_mm:
-        ep.place(data, WALL_X - d / 1000.0 - SENSOR_X, 0.0075, 0.0)
+        ep.place(data, WALL_X - d / 1000.0 - SENSOR_X, SENSOR_Y, 0.0)
         out.append(ep.proximity[SENSOR])
     return np.array(out)
 
 
 def light_curve(distances_mm: list[float]) -> np.ndarray:
     """Reading of light sensor 2 facing a lamp at each distance (mm), at the lamp's height."""
-    z = 0.0144
-    arena = {"size": 3.0, "obstacles": [], "lamps": [{"pos": [1.0, 0.0075], "height": z}]}
+    z = LS_Z
+    arena = {"size": 3.0, "obstacles": [], "lamps": [{"pos": [1.0, SENSOR_Y], "height": z}]}
     ep, data = _episode(arena)
     out = []
     for d in distances_mm:

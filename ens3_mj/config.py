@@ -10,13 +10,14 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any, NoReturn
 
 from omegaconf import DictConfig, OmegaConf
 
 from .errors import UserError
 from .files import MAX_FILE_BYTES  # noqa: F401 - one of the limits, re-exported
+from .layout import ArenaLayout
 from .paths import tasks_dir
 
 EXPERIMENTS = ("obstacle", "light")
@@ -92,6 +93,11 @@ class TaskSpec:
     robot: RobotSpec
     arena: dict[str, Any]
     fitness: dict[str, float]
+
+    @cached_property
+    def layout(self) -> ArenaLayout:
+        """The arena, typed (ens3_mj.layout): what the MJCF, clearance and drawings use."""
+        return ArenaLayout.from_config(self.arena)
 
     @property
     def substeps(self) -> int:
@@ -538,17 +544,18 @@ def _check_start_room(arena: dict[str, Any]) -> None:
     """Refuse an arena with no collision-free start pose (sampling would fail in a worker)."""
     import numpy as np
 
-    from .arenas import ROBOT_RADIUS, clearance_many, lamp_position
+    from .robot import dimensions
 
-    half = float(arena.get("size", 1.0)) / 2
+    lay = ArenaLayout.from_config(arena)
+    radius = dimensions().body_radius
+    half = lay.half
     g = np.linspace(-half, half, 101)
     xy = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-    ok = clearance_many(arena, xy) >= ROBOT_RADIUS + 0.03 + 0.5 * (g[1] - g[0])
-    min_lamp = float(arena.get("min_lamp_distance", 0.0))
-    for i in range(len(arena.get("lamps") or [])):
-        p = lamp_position(arena, i, 0.0)
-        ok &= np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]) >= min_lamp
+    ok = lay.clearance_many(xy) >= radius + 0.03 + 0.5 * (g[1] - g[0])
+    for i in range(len(lay.lamps)):
+        p = lay.lamp_position(i, 0.0)
+        ok &= np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]) >= lay.min_lamp_distance
     if not ok.any():
         raise UserError(f"arena.size={2 * half:g} with its obstacles and lamps leaves no room "
-                        f"for the robot (radius {ROBOT_RADIUS} m plus 3 cm); enlarge the arena "
+                        f"for the robot (radius {radius} m plus 3 cm); enlarge the arena "
                         "or remove obstacles")

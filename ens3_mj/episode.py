@@ -28,13 +28,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from .arenas import lamp_position, sample_start_pose
+from .arenas import sample_start_pose
 from .config import TaskSpec
+from .robot import PULSES_PER_M, SPEED_PERIOD
 from .sensors import (
     DataViews,
     IrModel,
@@ -130,14 +132,18 @@ class Episode:
     """The experiment's per-step logic for one robot in one compiled model."""
 
     def __init__(self, spec: TaskSpec, model: mujoco.MjModel, noise: bool = True,
-                 light: bool | None = None, ir: IrModel | None = None) -> None:
+                 light: bool | None = None, ir: IrModel | None = None,
+                 obstacle_geoms: Sequence[int] | None = None) -> None:
+        """`obstacle_geoms`: the ids of the arena's walls and obstacles in `model` (a task
+        passes `physics.bind(arena.obstacle_geoms).element_id`); None finds them by the names
+        the arena gives them (`spec.layout.obstacle_geom_names`)."""
         self.spec = spec
         self.model = model
         self.noise = noise
         self.sense_light = spec.uses_light if light is None else light
-        arena = spec.arena
-        self.n_lamps = len(arena.get("lamps") or [])
-        self.sensors = SensorSuite(model, ROBOT, [f"lamp{i}" for i in range(self.n_lamps)])
+        layout = spec.layout
+        self.n_lamps = len(layout.lamps)
+        self.sensors = SensorSuite(model, ROBOT, [lamp.name for lamp in layout.lamps])
         nl = spec.robot.noise
         self.levels = NoiseLevels(float(nl.get("proximity", 0.1)),
                                   float(nl.get("proximity_floor", 10.0)),
@@ -160,14 +166,20 @@ class Episode:
             model, mujoco.mjtObj.mjOBJ_JOINT, f"{ROBOT}wheel_{s}")]) for s in ("left", "right")]
         self.wheel_dof = [int(model.jnt_dofadr[mujoco.mj_name2id(
             model, mujoco.mjtObj.mjOBJ_JOINT, f"{ROBOT}wheel_{s}")]) for s in ("left", "right")]
-        obstacles = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
-                     for n in self._obstacle_names()}
+        # rolling radius of the wheels in this model (ellipsoid semi-axis along x)
+        self.wheel_radius = float(model.geom(f"{ROBOT}wheel_left").size[0])
+        if obstacle_geoms is None:
+            obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
+                              for n in layout.obstacle_geom_names]
+        obstacles = {int(g) for g in obstacle_geoms}
+        if -1 in obstacles:
+            raise ValueError("the model lacks a wall or obstacle of the task's arena")
         self.is_obstacle = np.array([g in obstacles for g in range(model.ngeom)])
         self._obstacle = self.is_obstacle.tolist()  # plain list: cheap per-contact lookups
         self._views: tuple[mujoco.MjData, DataViews] | None = None
         self.lamp_mocap = -1
-        if self.n_lamps and arena.get("lamp_motion") is not None:
-            lamp0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "lamp0")
+        if layout.moving_lamp:
+            lamp0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, layout.lamps[0].name)
             self.lamp_mocap = int(model.body_mocapid[lamp0])
         self.weights = fitness_weights(spec)
         self.light_task = spec.experiment == "light"
@@ -189,16 +201,11 @@ class Episode:
         collision. A plain list (cheap per-contact lookups), shared with the fast engine."""
         return self._obstacle
 
-    def _obstacle_names(self) -> list[str]:
-        names = ["wall_north", "wall_south", "wall_east", "wall_west"]
-        names += [f"obstacle{i}" for i in range(len(self.spec.arena.get("obstacles") or []))]
-        return names
-
     # -- reset ---------------------------------------------------------------------------
     def draws(self, seed: int) -> EpisodeDraws:
         """The start pose and noise of episode `seed` (a pure function of the seed)."""
         pose_ss, prox_ss, light_ss = np.random.SeedSequence(seed).spawn(3)
-        x, y, yaw = sample_start_pose(self.spec.arena, np.random.default_rng(pose_ss))
+        x, y, yaw = sample_start_pose(self.spec.layout, np.random.default_rng(pose_ss))
         n = self.spec.steps + 1
         prox = light = None
         if self.noise:
@@ -242,7 +249,7 @@ class Episode:
 
     def lamp_position(self, t: int) -> np.ndarray:
         """Where the moving lamp is put for control step `t` (it moves in `act`)."""
-        return lamp_position(self.spec.arena, 0, t * self.dt)
+        return self.spec.layout.lamp_position(0, t * self.dt)
 
     def reset(self, data: mujoco.MjData, seed: int) -> None:
         """Start the episode `seed` on freshly reset `data` (mj_resetData already applied)."""
@@ -364,11 +371,13 @@ class Episode:
 
     def odometry(self, data: mujoco.MjData) -> tuple[int, int]:
         """Wheel counters in pulses (1/12 mm of rim travel)."""
-        return tuple(int(round(data.qpos[q] * 0.0075 * 12000.0)) for q in self.wheel_qpos)
+        r = self.wheel_radius
+        return tuple(int(round(data.qpos[q] * r * PULSES_PER_M)) for q in self.wheel_qpos)
 
     def wheel_speeds(self, data: mujoco.MjData) -> tuple[int, int]:
         """Wheel speeds in pulses / 10 ms."""
-        return tuple(int(round(data.qvel[q] * 0.0075 * 12000.0 / 100.0)) for q in self.wheel_dof)
+        r, per = self.wheel_radius, 1.0 / SPEED_PERIOD
+        return tuple(int(round(data.qvel[q] * r * PULSES_PER_M / per)) for q in self.wheel_dof)
 
     def lamp_positions(self, data: mujoco.MjData) -> np.ndarray:
         return np.array([data.xpos[b] for b in self.sensors.lamps]).reshape(-1, 3)
@@ -384,7 +393,7 @@ def rest_height(spec: TaskSpec, model: mujoco.MjModel, qpos_adr: int) -> float:
     A pure function of the model, so the composer task and the evaluator agree on it.
     """
     data = mujoco.MjData(model)
-    x, y, yaw = sample_start_pose(spec.arena, np.random.default_rng(0))
+    x, y, yaw = sample_start_pose(spec.layout, np.random.default_rng(0))
     data.qpos[qpos_adr:qpos_adr + 3] = (x, y, 0.0)
     data.qpos[qpos_adr + 3:qpos_adr + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     mujoco.mj_forward(model, data)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import TaskSpec
+from .layout import ArenaLayout, Cylinder, as_layout
 from .rundir import HISTORY, RunDir
 
 
@@ -24,28 +25,24 @@ def _plt():
     return plt
 
 
-def draw_arena(ax, arena: dict) -> None:
-    """Walls, obstacles and lamps of an arena, seen from above (m)."""
+def draw_arena(ax, arena: ArenaLayout | dict) -> None:
+    """Walls, obstacles and lamps of an arena (a layout or a config's `arena`), from above (m)."""
     import matplotlib.patches as mp
 
-    half = float(arena.get("size", 1.0)) / 2
+    lay = as_layout(arena)
+    half = lay.half
     ax.add_patch(mp.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, lw=2,
                               color="saddlebrown"))
-    for ob in arena.get("obstacles") or []:
-        x, y = ob["pos"]
-        if ob["shape"] == "cylinder":
-            ax.add_patch(mp.Circle((x, y), ob["radius"], color="tan"))
+    for ob in lay.obstacles:
+        if isinstance(ob, Cylinder):
+            ax.add_patch(mp.Circle(ob.pos, ob.radius, color="tan"))
         else:
-            hx, hy = ob["size"]
-            yaw = float(ob.get("yaw", 0.0))
-            c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
-            corner = (x - c * hx + s * hy, y - s * hx - c * hy)
-            ax.add_patch(mp.Rectangle(corner, 2 * hx, 2 * hy, angle=yaw, color="tan"))
-    for lamp in arena.get("lamps") or []:
-        ax.plot(*lamp["pos"], marker="*", ms=18, color="gold", mec="darkorange")
-    if arena.get("lamp_motion"):
-        r = arena["lamp_motion"]["radius"]
-        ax.add_patch(mp.Circle((0, 0), r, fill=False, ls=":", color="darkorange"))
+            ax.add_patch(mp.Polygon(ob.outline(), closed=True, color="tan"))
+    for lamp in lay.lamps:
+        ax.plot(*lamp.pos, marker="*", ms=18, color="gold", mec="darkorange")
+    if lay.lamp_motion is not None:
+        ax.add_patch(mp.Circle((0, 0), lay.lamp_motion.radius, fill=False, ls=":",
+                               color="darkorange"))
     ax.set_xlim(-half - 0.03, half + 0.03)
     ax.set_ylim(-half - 0.03, half + 0.03)
     ax.set_aspect("equal")
@@ -83,7 +80,7 @@ def fig_paths(spec: TaskSpec, paths: list[np.ndarray], title: str,
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(5, 5))
-    draw_arena(ax, spec.arena)
+    draw_arena(ax, spec.layout)
     for p in paths:
         p = np.asarray(p)
         ax.plot(p[:, 0], p[:, 1], lw=0.8)

@@ -42,9 +42,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import netdraw
-from .arenas import ROBOT_RADIUS, clearance_many, lamp_position
 from .config import TaskSpec
 from .errors import UserError
+from .layout import circle
+from .robot import dimensions
 
 if TYPE_CHECKING:  # rerun takes half a second to import; log=none never pays for it
     import rerun as rr
@@ -443,36 +444,6 @@ def _set_index(rec: rr.RecordingStream, index: str, value: int, step: int) -> No
 
 # -- static scene ----------------------------------------------------------------------------
 
-def _circle(cx: float, cy: float, r: float, n: int = 48) -> np.ndarray:
-    a = np.linspace(0.0, 2 * math.pi, n + 1)
-    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
-
-
-def _square(half: float) -> np.ndarray:
-    return np.array([[-half, -half], [half, -half], [half, half], [-half, half], [-half, -half]])
-
-
-def _box(x: float, y: float, hx: float, hy: float, yaw_deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
-    return corners @ np.array([[c, s], [-s, c]]) + [x, y]
-
-
-def arena_outlines(arena: dict[str, Any]) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(wall strips, obstacle strips) of the arena in world metres."""
-    half = float(arena.get("size", 1.0)) / 2
-    t = float(arena.get("wall_thickness", 0.02))
-    walls = [_square(half), _square(half + t)]
-    obstacles = []
-    for ob in arena.get("obstacles") or []:
-        x, y = ob["pos"]
-        if ob["shape"] == "box":
-            obstacles.append(_box(x, y, *ob["size"], float(ob.get("yaw", 0.0))))
-        else:
-            obstacles.append(_circle(x, y, float(ob["radius"])))
-    return walls, obstacles
-
-
 def _rgba(rgb: tuple[int, int, int], alpha: int = 255) -> tuple[int, int, int, int]:
     return (*rgb, alpha)
 
@@ -482,35 +453,37 @@ def log_scene(rec: rr.RecordingStream, spec: TaskSpec) -> None:
     and the styles of the behaviour plots."""
     import rerun as rr
 
-    arena = spec.arena
+    arena = spec.layout
     # Rerun's 2-D views put +y down; flip the whole arena so north is up, as in MuJoCo's top view
     rec.log("/arena", rr.Transform3D(mat3x3=np.diag([1.0, -1.0, 1.0])), static=True)
-    walls, obstacles = arena_outlines(arena)
+    walls, obstacles = arena.outlines()
     rec.log("/arena/walls", rr.LineStrips2D(walls, colors=[WALL], radii=[0.004]), static=True)
     if obstacles:
         rec.log("/arena/obstacles", rr.LineStrips2D(
             obstacles, colors=[OBSTACLE], radii=[0.003],
-            labels=[f"obstacle{i}" for i in range(len(obstacles))], show_labels=False),
+            labels=[ob.name for ob in arena.obstacles], show_labels=False),
             static=True)
-    lamps = arena.get("lamps") or []
+    lamps = arena.lamps
     if lamps:
-        if arena.get("lamp_motion") is None:
-            pos = [lamp_position(arena, i, 0.0)[:2] for i in range(len(lamps))]
+        if arena.lamp_motion is None:
+            pos = [arena.lamp_position(i, 0.0)[:2] for i in range(len(lamps))]
             rec.log("/arena/lamps", rr.Points2D(pos, colors=[LAMP], radii=[0.015],
-                                                labels=[f"lamp{i}" for i in range(len(lamps))]),
+                                                labels=[lamp.name for lamp in lamps]),
                     static=True)
         else:
-            r = float(arena["lamp_motion"]["radius"])
-            rec.log("/arena/lamp_orbit", rr.LineStrips2D([_circle(0.0, 0.0, r, 96)],
+            r = arena.lamp_motion.radius
+            rec.log("/arena/lamp_orbit", rr.LineStrips2D([circle(0.0, 0.0, r, 96)],
                                                          colors=[_rgba(LAMP, 90)], radii=[0.001]),
                     static=True)
     # the robot's body, in the robot frame (x forward, y left, metres)
-    rec.log("/arena/robot/body", rr.LineStrips2D([_circle(0.0, 0.0, ROBOT_RADIUS)],
+    dims = dimensions()
+    rec.log("/arena/robot/body", rr.LineStrips2D([circle(0.0, 0.0, dims.body_radius)],
                                                  colors=[ROBOT], radii=[0.0015]), static=True)
     rec.log("/arena/robot/heading", rr.Arrows2D(origins=[(0.0, 0.0)], vectors=[(0.022, 0.0)],
                                                 colors=[ROBOT], radii=[0.0012]), static=True)
-    rec.log("/arena/robot/wheels", rr.Boxes2D(centers=[(0.0, 0.026), (0.0, -0.026)],
-                                              half_sizes=[(0.0075, 0.0015)] * 2,
+    wheel = (dims.wheel_radius, dims.wheel_half_width)
+    rec.log("/arena/robot/wheels", rr.Boxes2D(centers=[(0.0, dims.wheel_y), (0.0, -dims.wheel_y)],
+                                              half_sizes=[wheel] * 2,
                                               colors=[(30, 30, 30)]), static=True)
     sites = netdraw.sensor_sites()
     ir = [sites[f"ir{i}"][:2] for i in range(8)]
@@ -610,7 +583,8 @@ def log_network(rec: rr.RecordingStream, genome: Genome, static: bool = False) -
 def collision_steps(spec: TaskSpec, pose: np.ndarray, collided: bool) -> np.ndarray:
     """Steps at which the robot comes into contact with a wall or obstacle (the first step of
     each contact), from the replayed path; the last step when the episode ended in one."""
-    touching = clearance_many(spec.arena, pose[:, :2]) < ROBOT_RADIUS + COLLISION_TOLERANCE
+    touching = (spec.layout.clearance_many(pose[:, :2])
+                < dimensions().body_radius + COLLISION_TOLERANCE)
     starts = np.flatnonzero(touching & ~np.concatenate([[False], touching[:-1]]))
     if collided and not starts.size:
         starts = np.array([len(pose) - 1])
@@ -670,7 +644,7 @@ def log_episode(rec: rr.RecordingStream, spec: TaskSpec, replay: RolloutResult, 
     rec.log("/arena/robot", rr.Transform3D(translation=[pose[-1, 0], pose[-1, 1], 0.0],
                                            quaternion=_quat(pose[-1:, 2])[0]))
     lamps = tr.get("lamps")
-    moving = lamps is not None and lamps.size and spec.arena.get("lamp_motion") is not None
+    moving = lamps is not None and lamps.size and spec.layout.lamp_motion is not None
     if moving:
         rec.log("/arena/lamps", rr.Points2D(lamps[-1, :, :2], colors=[LAMP], radii=[0.015]))
     rec.reset_time()
@@ -740,8 +714,7 @@ def default_blueprint(spec: TaskSpec, index: str = "generation") -> Any:
     import rerun.blueprint as rrb
     from rerun.blueprint import archetypes as rba
 
-    half = float(spec.arena.get("size", 1.0)) / 2 + float(spec.arena.get("wall_thickness", 0.02))
-    pad = half * 1.04
+    pad = spec.layout.outer_half * 1.04
     # origin "/" so that the flip logged at /arena applies (a view's origin is its own frame)
     arena = rrb.Spatial2DView(name="arena", origin="/", contents=["/arena/**"],
                               visual_bounds=rrb.VisualBounds2D(x_range=[-pad, pad],

@@ -2,11 +2,47 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
 import numpy as np
 from dm_control import composer, mjcf
 
 from .paths import model_path
 from .sensors import FAN_DEG, N_SENSORS, ray_name
+
+#: Wheel encoder: one pulse is 1/12 mm of rim travel (reference khepera.md); speeds are in
+#: pulses per SPEED_PERIOD. Properties of the Khepera's firmware, not of the MJCF geometry.
+PULSES_PER_M = 12000.0
+SPEED_PERIOD = 0.010  # s
+
+
+@dataclass(frozen=True)
+class KheperaDims:
+    """The robot's dimensions (m), as compiled from models/khepera.xml."""
+
+    body_radius: float  # chassis cylinder
+    body_height: float  # chassis cylinder, full height
+    wheel_radius: float  # rolling radius: the wheel ellipsoid's semi-axis along x
+    wheel_half_width: float  # the wheel ellipsoid's semi-axis along the axle
+    wheel_y: float  # lateral offset of the left wheel's centre (the right one at -wheel_y)
+    axle: float  # wheel separation, centre to centre
+    sites: dict[str, tuple[float, float, float]]  # sensor site (ir0.., ls0..) -> body-frame pos
+
+
+@lru_cache(maxsize=1)
+def dimensions() -> KheperaDims:
+    """The Khepera's dimensions read from its compiled model (once per process), so that no
+    Python copy of them can drift from the MJCF."""
+    m = mujoco.MjModel.from_xml_path(str(model_path("khepera.xml")))
+    chassis, wheel = m.geom("chassis"), m.geom("wheel_left")
+    left, right = m.body("wheel_left").pos, m.body("wheel_right").pos
+    sites = {m.site(i).name: tuple(float(v) for v in m.site(i).pos) for i in range(m.nsite)
+             if m.site(i).name[:2] in ("ir", "ls")}
+    return KheperaDims(body_radius=float(chassis.size[0]), body_height=2 * float(chassis.size[1]),
+                       wheel_radius=float(wheel.size[0]), wheel_half_width=float(wheel.size[1]),
+                       wheel_y=float(left[1]), axle=float(left[1] - right[1]), sites=sites)
 
 
 class Khepera(composer.Entity):

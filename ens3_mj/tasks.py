@@ -25,7 +25,7 @@ class KheperaTask(composer.Task):
     def __init__(self, spec: TaskSpec, noise: bool = True) -> None:
         self.spec = spec
         self.noise = noise
-        self._arena = KheperaArena(spec.arena)
+        self._arena = KheperaArena(spec.layout)
         self._arena.mjcf_model.option.timestep = spec.robot.physics_timestep
         self.robot = Khepera(fan_deg=ir_fan(spec.robot.ir_model))
         self._arena.add_free_entity(self.robot)
@@ -53,8 +53,11 @@ class KheperaTask(composer.Task):
         return specs.BoundedArray((2,), np.float64, -1.0, 1.0, name="motor_left,motor_right")
 
     def after_compile(self, physics, random_state) -> None:
-        # always sense light here: observations include both modalities in every task
-        self.episode = Episode(self.spec, physics.model.ptr, noise=self.noise, light=True)
+        # always sense light here: observations include both modalities in every task; the
+        # collision geoms are the arena's own, found in the compiled model through bind
+        obstacles = physics.bind(self._arena.obstacle_geoms).element_id
+        self.episode = Episode(self.spec, physics.model.ptr, noise=self.noise, light=True,
+                               obstacle_geoms=[int(g) for g in obstacles])
 
     def initialize_episode(self, physics, random_state) -> None:
         self.episode.reset(physics.data.ptr, int(random_state.randint(2**31 - 1)))

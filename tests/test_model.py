@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 import yaml
 
-from ens3_mj.analysis import AXLE, SPEED_UNIT
-from ens3_mj.arenas import ROBOT_RADIUS
+from ens3_mj import calibrate
+from ens3_mj.analysis import SPEED_UNIT
 from ens3_mj.config import RobotSpec, load_spec
 from ens3_mj.episode import Episode
 from ens3_mj.evaluation.engine import compile_model
 from ens3_mj.paths import model_path, tasks_dir
+from ens3_mj.robot import PULSES_PER_M, SPEED_PERIOD, dimensions
 from ens3_mj.transfer.__main__ import AXLE_MM, MM_PER_PULSE
 
 ROBOT_GEOMS = ["chassis", "top_plate", "support_front", "support_rear", "nose", "wheel_left",
@@ -36,15 +37,25 @@ def episode() -> Episode:
 
 
 def test_python_dimensions_match_compiled_model(robot):
-    assert robot.geom("chassis").size[0] == ROBOT_RADIUS
+    dims = dimensions()
+    assert dims.body_radius == robot.geom("chassis").size[0]
+    assert dims.body_height == 2 * robot.geom("chassis").size[1]
     left, right = robot.body("wheel_left").pos, robot.body("wheel_right").pos
-    assert left[1] - right[1] == pytest.approx(AXLE, abs=1e-12)
-    assert AXLE_MM / 1000.0 == AXLE
+    assert dims.wheel_y == left[1] == -right[1]
+    assert dims.axle == left[1] - right[1]
+    assert AXLE_MM / 1000.0 == dims.axle
     radius = robot.geom("wheel_left").size[0]  # ellipsoid semi-axis along x: the rolling radius
+    assert dims.wheel_radius == radius and dims.wheel_half_width == robot.geom("wheel_left").size[1]
     assert robot.geom("wheel_right").size[0] == radius and left[2] == right[2] == radius
+    for name, pos in dims.sites.items():
+        np.testing.assert_array_equal(robot.site(name).pos, pos)
+    assert sorted(dims.sites) == sorted([f"ir{i}" for i in range(8)] + [f"ls{i}" for i in range(8)])
+    assert (calibrate.SENSOR_X, calibrate.SENSOR_Y) == tuple(robot.site("ir2").pos[:2])
+    assert calibrate.LS_Z == robot.site("ls2").pos[2]
     # the servo's gear turns Khepera speed units (one pulse of 1/12 mm per 10 ms) into rad/s of
     # wheel speed: gear = units per rad/s = radius / rim speed of one unit
-    assert MM_PER_PULSE / 1000.0 / 0.010 == pytest.approx(SPEED_UNIT, rel=1e-12)
+    assert MM_PER_PULSE == 1000.0 / PULSES_PER_M == 1.0 / 12.0
+    assert MM_PER_PULSE / 1000.0 / SPEED_PERIOD == pytest.approx(SPEED_UNIT, rel=1e-12)
     for i in range(robot.nu):
         assert robot.actuator_gear[i, 0] == pytest.approx(radius / SPEED_UNIT, rel=1e-12)
 
@@ -53,6 +64,7 @@ def test_odometry_counts_pulses_of_the_model_wheel(episode):
     """Episode's encoders: one wheel turn is 2 pi r of rim travel, in 1/12 mm pulses."""
     m = episode.model
     radius = float(m.geom("khepera/wheel_left").size[0])
+    assert episode.wheel_radius == radius == dimensions().wheel_radius
     data = mujoco.MjData(m)
     turns = np.array([3.0, -2.0])
     data.qpos[episode.wheel_qpos] = 2 * np.pi * turns
@@ -94,3 +106,31 @@ def test_visual_geoms_never_collide_and_colours_are_materials(robot):
     inline = [e.get("name") or e.tag for e in root.iter() if e.tag in ("geom", "site")
               and e.get("rgba") is not None]
     assert inline == []
+
+
+#: The robot's dimensions in metres (and the axle in mm): a Python literal equal to one of them
+#: is a copy of the MJCF that can drift; read them from `ens3_mj.robot.dimensions()` instead.
+#: (The wheel's 1.5 mm half-width is left out: 0.0015 m is also a line width in the drawings.)
+DIMENSION_LITERALS = {0.0275, 0.0075, 0.026, 0.052, 52.0, 0.027, 0.0144, 0.0145}
+
+
+def test_no_python_copy_of_the_robot_dimensions():
+    """Scan the package's code (comments and strings aside) for a literal robot dimension."""
+    import io
+    import tokenize
+    from pathlib import Path
+
+    import ens3_mj
+
+    found = []
+    for path in sorted(Path(ens3_mj.__file__).parent.rglob("*.py")):
+        for tok in tokenize.generate_tokens(io.StringIO(path.read_text()).readline):
+            if tok.type != tokenize.NUMBER:
+                continue
+            try:
+                value = float(tok.string.replace("_", ""))
+            except ValueError:  # hex, complex
+                continue
+            if value in DIMENSION_LITERALS:
+                found.append(f"{path.name}:{tok.start[0]}: {tok.string}")
+    assert found == []

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..arenas import clearance_many
 from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
@@ -89,14 +88,14 @@ class SafeGrid:
         self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
                          + float(model.geom_rbound[g]) for g in robot)
         margin = 2.0 * float(model.geom_margin.max()) + 1e-3
-        half = float(spec.arena.get("size", 1.0)) / 2
+        half = spec.layout.half
         h = self.CELL
         self.n = n = int(math.ceil(2 * half / h))
         self.x0 = -half
         self.inv = 1.0 / h
         centres = self.x0 + (np.arange(n) + 0.5) * h
         cx, cy = np.meshgrid(centres, centres, indexing="ij")
-        clear = clearance_many(spec.arena, np.stack((cx.ravel(), cy.ravel()), axis=1))
+        clear = spec.layout.clearance_many(np.stack((cx.ravel(), cy.ravel()), axis=1))
         free = clear > self.reach + h * math.sqrt(0.5) + margin
         self.cells = bytes(free.astype(np.uint8))  # row-major: cell (ix, iy) at ix * n + iy
 

@@ -37,6 +37,7 @@ from ..ens3.network import Network
 from ..episode import fitness_weights, step_reward
 from ..errors import UserError
 from ..evaluator import Rollout, network_inputs
+from ..robot import PULSES_PER_M, dimensions
 from .cli import (
     EXIT_NO_TRANSFER,
     EXIT_OK,
@@ -88,8 +89,8 @@ VIRTUAL_ONLY = {"run": {"seed", "time_scale", "robot", "day"},
 MAX_DURATION_S = 3600.0  # one battery; also the virtual Khepera's simulated horizon
 PROGRESS_EVERY_S = 5.0
 STOP_DEADLINE_S = 2.0  # how long the final D,0,0 is resent on silence or noise
-MM_PER_PULSE = 1.0 / 12.0
-AXLE_MM = 52.0
+MM_PER_PULSE = 1000.0 / PULSES_PER_M
+AXLE_MM = dimensions().axle * 1000.0  # the compiled model's wheel separation
 SATURATED = 1000  # a proximity reading this high means touching (the sensor saturates <= 10 mm)
 MOTORS = 2
 
