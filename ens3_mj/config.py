@@ -15,6 +15,7 @@ from typing import Any, NoReturn
 
 from omegaconf import DictConfig, OmegaConf
 
+from .defaults import default
 from .errors import UserError
 from .files import MAX_FILE_BYTES  # noqa: F401 - one of the limits, re-exported
 from .layout import ArenaLayout
@@ -68,17 +69,31 @@ def to_dict(cfg: DictConfig | dict) -> dict[str, Any]:
     return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
 
 
+def _robot_default(key: str, kind: type | None = None) -> Any:
+    """A dataclass default factory: robot.`key` of tasks/_defaults.yaml (the one source)."""
+    return field(default_factory=lambda: default(f"robot.{key}") if kind is None
+                 else kind(default(f"robot.{key}")))
+
+
 @dataclass(frozen=True)
 class RobotSpec:
-    control_period: float = 0.04
-    physics_timestep: float = 0.02
-    max_speed: float = 10.0
-    quantize_speed: bool = True
+    """The config's `robot` section; every default is tasks/_defaults.yaml's."""
+
+    control_period: float = _robot_default("control_period", float)
+    physics_timestep: float = _robot_default("physics_timestep", float)
+    max_speed: float = _robot_default("max_speed", float)
+    quantize_speed: bool = _robot_default("quantize_speed", bool)
     noise: dict[str, float] = field(default_factory=lambda: {
-        "proximity": 0.10, "proximity_floor": 10.0, "light": 0.05, "motor": 0.10})
-    latency_steps: int = 1  # control periods between a reading and the network acting on it
-    ir_model: str = "measured"  # IR proximity model, see ens3_mj.sensors (IR_MODELS)
-    ir: dict[str, float] = field(default_factory=dict)  # ir_model=measured parameters
+        k: float(v) for k, v in default("robot.noise").items()})
+    #: control periods between a reading and the network acting on it
+    latency_steps: int = _robot_default("latency_steps", int)
+    ir_model: str = _robot_default("ir_model", str)  # see ens3_mj.sensors (IR_MODELS)
+    ir: dict[str, float] = field(default_factory=dict)  # ir_model=measured: overrides
+
+    def noise_level(self, name: str) -> float:
+        """robot.noise.`name` (proximity, proximity_floor, light, motor), the default if unset."""
+        noise = self.noise or {}
+        return float(noise[name] if name in noise else default(f"robot.noise.{name}"))
 
 
 @dataclass(frozen=True)
@@ -492,7 +507,9 @@ def _get(cfg: dict, path: str) -> tuple[bool, Any]:
 def _default_leaves() -> dict[str, Any]:
     """Keys of tasks/_defaults.yaml and their defaults (keys the table does not list are
     checked against their default's type)."""
-    return _leaves(to_dict(OmegaConf.load(tasks_dir() / "_defaults.yaml")))
+    from .defaults import _tree
+
+    return _leaves(_tree())
 
 
 def _same_kind(key: str, v: Any, default: Any) -> None:

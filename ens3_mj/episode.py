@@ -144,10 +144,10 @@ class Episode:
         layout = spec.layout
         self.n_lamps = len(layout.lamps)
         self.sensors = SensorSuite(model, ROBOT, [lamp.name for lamp in layout.lamps])
-        nl = spec.robot.noise
-        self.levels = NoiseLevels(float(nl.get("proximity", 0.1)),
-                                  float(nl.get("proximity_floor", 10.0)),
-                                  float(nl.get("light", 0.05)))
+        robot = spec.robot
+        self.levels = NoiseLevels(robot.noise_level("proximity"),
+                                  robot.noise_level("proximity_floor"),
+                                  robot.noise_level("light"))
         # the IR proximity model (`ir` overrides robot.ir_model: the virtual twin's lookup)
         self.ir = ir or make_ir_model(spec.robot.ir_model, self.levels, spec.robot.ir)
         self.ir_draws: IrParams = self.ir.nominal_params()
@@ -155,7 +155,7 @@ class Episode:
         self.dt = spec.robot.control_period
         self.max_speed = float(spec.robot.max_speed)
         self.quantize = bool(spec.robot.quantize_speed)
-        self.motor_level = float(nl.get("motor", 0.1))
+        self.motor_level = robot.noise_level("motor")
         self.latency = int(spec.robot.latency_steps)
         # free joint of the robot: qpos[adr:adr+7] = x y z qw qx qy qz
         root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ROBOT)

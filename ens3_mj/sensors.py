@@ -47,6 +47,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .defaults import default
+
 N_SENSORS = 8
 PROX_MAX = 1023.0
 LIGHT_DARK = 500.0
@@ -387,17 +389,10 @@ MEASURED_RANGE = 0.100  # m: R(100 mm) = 0.6 count; it is within noise (5) of th
 #: log-floors and log-gains each = sensor term + day term (shared by the 8 sensors of one robot
 #: on one day) + sensor-by-day term, Gaussian (so floors and gains are log-normal); noise as
 #: standard deviations.
-MEASURED_IR_DEFAULTS: dict[str, float] = {
-    "floor_median": 64.0,  # counts: median floor (reading at 60..90 mm) of the 24 curves
-    "floor_sd_sensor": 0.43,  # of the natural log of the floor
-    "floor_sd_day": 0.16,
-    "floor_sd_sensor_day": 0.19,
-    "gain_sd_sensor": 0.16,  # of the natural log of the gain
-    "gain_sd_day": 0.17,
-    "gain_sd_sensor_day": 0.10,
-    "noise_sd": 5.0,  # counts, additive, per reading (bounded by the tails' scatter, 4.9)
-    "noise_rel": 0.02,  # relative, per reading (bounded by the 10 mm residual, 1.6 %)
-}
+#: The values are tasks/_defaults.yaml's robot.ir (the one source; each commented there): floor
+#: median in counts (reading at 60..90 mm, over the 24 curves), sds of the log-floors and
+#: log-gains, per-reading noise sd in counts and relative.
+MEASURED_IR_DEFAULTS: dict[str, float] = {k: float(v) for k, v in default("robot.ir").items()}
 _MEAS_GRID_MM = np.append(np.arange(0.0, 95.0 + 1e-9, 0.25), MEASURED_RANGE * 1000.0)
 _MEAS_GRID_R = np.append(MEASURED_A / (1.0 + _MEAS_GRID_MM[:-1] / MEASURED_D0)
                          * np.exp(-_MEAS_GRID_MM[:-1] / MEASURED_LAM), 0.0)

@@ -2,10 +2,9 @@
      Global options live here: the robot model is attached into it. -->
 <mujoco model="arena">
   <compiler angle="degree" autolimits="true"/>
-  <!-- timestep: the task sets it from robot.physics_timestep; 0.02 s is that key's default, as in
-       models/khepera.xml and tasks/_defaults.yaml (tests/test_model.py keeps the copies equal).
-       implicitfast for velocity servos -->
-  <option timestep="0.02" integrator="implicitfast" cone="pyramidal">
+  <!-- no timestep here: the task sets it from robot.physics_timestep (its one default is in
+       tasks/_defaults.yaml). implicitfast for velocity servos -->
+  <option integrator="implicitfast" cone="pyramidal">
     <!-- sensors are evaluated once per control step by ens3_mj.sensors, not every mj_step;
          island off: one small robot gains nothing from constraint islands, and the same
          trajectories bit for bit cost less (BENCHMARKS.md, issue 13). The midphase stays on:

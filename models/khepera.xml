@@ -27,8 +27,10 @@
   group 2 and carry their mass: Menagerie's split into groups 2 and 3 would not change the
   physics, but the geoms, their order and ids are kept exactly as the golden runs were made.
   Colours live in named materials, not in inline rgba.
-  Timestep: 0.02 s here is the default of robot.physics_timestep (ens3_mj.config); in an arena
-  the task sets it from the config (tests/test_model.py checks that the copies agree).
+  Timestep: in an arena the task sets it from robot.physics_timestep, whose one default is in
+  tasks/_defaults.yaml; the 0.02 s here serves this file on its own (the viewer, scene.xml),
+  where the `home` keyframe's rest height holds only at the runs' timestep (at MuJoCo's 2 ms
+  default the contacts settle 0.05 mm higher). tests/test_model.py holds it to the default.
   Keyframe `home`: standing at rest at the origin, z = the rest height that
   ens3_mj.episode.rest_height computes (the contacts sink the robot by 0.07 mm); a run does not
   use it (the start pose is computed), it is there for the viewer and for the tests.

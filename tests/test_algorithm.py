@@ -24,6 +24,8 @@ def delayed_echo(episode_seed: int, genomes: list[Genome]) -> list[float]:
 
 def make(seed: int = 0, **config) -> ENS3:
     config.setdefault("population", 20)
+    # these tests exercise bias evolution too (the task default, tasks/_defaults.yaml, is off)
+    config["variation"] = {"evolve_bias": True, **config.get("variation", {})}
     return ENS3(ENS3Config.from_mapping(config), ["x"], ["y"], seed=seed)
 
 

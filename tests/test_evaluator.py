@@ -54,7 +54,8 @@ def hand_genome(spec) -> Genome:
 def evolved_genome(spec, passes: int = 40, seed: int = 3) -> Genome:
     """An evolved-looking random network: many variation passes from the start network."""
     rng = np.random.default_rng(seed)
-    p = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, p_change_bias=0.5)
+    p = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, p_change_bias=0.5,
+                        evolve_bias=True)
     g = Genome.initial(spec.input_labels, OUTPUTS)
     for _ in range(passes):
         g = mutate(g, p, rng)

@@ -18,7 +18,8 @@ OUTPUTS = ["motor_left", "motor_right"]
 def grown(seed: int = 0, generations: int = 40) -> Genome:
     """A genome with hidden neurons, recurrence and biases, made by chained mutation."""
     rng = np.random.default_rng(seed)
-    params = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, p_delete_synapse=0.01)
+    params = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, p_delete_synapse=0.01,
+                             evolve_bias=True)
     g = Genome.initial(INPUTS, OUTPUTS)
     for _ in range(generations):
         g = mutate(g, params, rng)

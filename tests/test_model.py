@@ -73,13 +73,18 @@ def test_odometry_counts_pulses_of_the_model_wheel(episode):
 
 
 def test_one_timestep_everywhere(robot):
+    """One source, tasks/_defaults.yaml: the arena has no timestep of its own (the task sets
+    the config's), RobotSpec reads the YAML's, and the standalone robot file keeps the same."""
     arena = ET.parse(model_path("arena.xml")).getroot().find("option")
+    assert arena.get("timestep") is None
     defaults = yaml.safe_load((tasks_dir() / "_defaults.yaml").read_text())
-    dt = robot.opt.timestep
-    assert float(arena.get("timestep")) == dt == RobotSpec().physics_timestep
-    assert defaults["robot"]["physics_timestep"] == dt
+    dt = defaults["robot"]["physics_timestep"]
+    assert RobotSpec().physics_timestep == dt == robot.opt.timestep
     spec = load_spec("obstacle")
     assert compile_model(spec).opt.timestep == spec.robot.physics_timestep == dt
+    # a task with another timestep compiles with it (nothing else holds a copy)
+    other = load_spec("obstacle", ["robot.physics_timestep=0.01"])
+    assert compile_model(other).opt.timestep == 0.01
 
 
 def test_home_keyframe_is_the_computed_rest_pose(robot, episode):

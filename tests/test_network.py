@@ -78,7 +78,7 @@ def test_reset_views_and_run():
 
 def test_bit_identical_for_equal_genomes():
     rng = np.random.default_rng(5)
-    params = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5)
+    params = VariationParams(p_insert_neuron=0.2, p_insert_synapse=0.5, evolve_bias=True)
     g = Genome.initial([f"s{k}" for k in range(16)], ["l", "r"])
     for _ in range(60):
         g = mutate(g, params, rng)

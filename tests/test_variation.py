@@ -82,7 +82,8 @@ def test_invariants_over_many_mutations(evolve_bias):
 
 
 def test_deleting_a_neuron_removes_all_its_synapses():
-    grow = VariationParams(p_insert_neuron=0.3, p_insert_synapse=0.8, p_delete_synapse=0.0)
+    grow = VariationParams(p_insert_neuron=0.3, p_insert_synapse=0.8, p_delete_synapse=0.0,
+                           evolve_bias=True)
     *_, (_, g) = lineage(grow, seed=2, steps=60)
     assert g.n_hidden >= 3
     kill = VariationParams(**{**ALL_OFF, "p_delete_neuron": 1.0})

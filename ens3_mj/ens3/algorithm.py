@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ens3_mj.defaults import default
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.selection import select, select_nerd
 from ens3_mj.ens3.variation import VariationParams, check_field, mutate
@@ -45,13 +46,15 @@ def _number(value: Any, key: str, minimum: float = 0.0) -> float:
 class ENS3Config:
     """Algorithm settings. ``population`` is the target *mean* size D (n(t) fluctuates)."""
 
-    population: int = 50
-    pressure: float = 4.0
+    # defaults: tasks/_defaults.yaml (the one source), as the task configs get them
+    population: int = field(default_factory=lambda: default("population"))
+    pressure: float = field(default_factory=lambda: float(default("selection.pressure")))
     variation: VariationParams = field(default_factory=VariationParams)
     schedule: dict[int, dict[str, Any]] = field(default_factory=dict)
-    neuron_cost: float = 0.0
-    synapse_cost: float = 0.0
-    selection: str = "rank"  # or "nerd_poisson" (selection.select_nerd), for comparison
+    neuron_cost: float = field(default_factory=lambda: float(default("costs.neuron")))
+    synapse_cost: float = field(default_factory=lambda: float(default("costs.synapse")))
+    #: rank, or nerd_poisson (selection.select_nerd), for comparison
+    selection: str = field(default_factory=lambda: default("selection.method"))
 
     def __post_init__(self) -> None:
         if self.selection not in SELECTIONS:

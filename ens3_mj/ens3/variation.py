@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ens3_mj.defaults import default
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.errors import UserError
 
@@ -54,6 +55,11 @@ CHAINS = ("ens3mj", "nerd")
 NERD = {"remove_neuron": (5, 0.5), "remove_synapse": (5, 0.5), "remove_bias": (10, 0.05),
         "insert_neuron": (5, 0.5), "insert_synapse": (10, 0.5), "insert_bias": (10, 0.05),
         "new_weight": 10.0, "new_bias": 2.0, "p_change": 0.5, "sigma": 1.0}
+
+def _default(name: str) -> Any:
+    """A dataclass default factory: variation.`name` of tasks/_defaults.yaml."""
+    return dataclasses.field(default_factory=lambda: default(f"variation.{name}"))
+
 
 #: How many times a pass is redrawn when ``require_change`` finds the child equal to its parent.
 MAX_TRIES = 100
@@ -95,22 +101,24 @@ def check_field(name: str, value: Any, where: str = "variation") -> Any:
 class VariationParams:
     """Per-element mutation probabilities and step sizes (defaults: docs/algorithm.md)."""
 
-    p_insert_neuron: float = 0.02  # per non-input neuron: grow a new pre-synaptic hidden neuron
-    p_delete_neuron: float = 0.01  # per hidden neuron
-    p_insert_synapse: float = 0.05  # per non-input neuron: one new incoming synapse
-    p_delete_synapse: float = 0.02  # per synapse
-    p_change_weight: float = 0.3  # per synapse
-    sigma_weight: float = 0.5  # Gaussian weight step
-    p_change_bias: float = 0.3  # per non-input neuron (only when evolve_bias)
-    sigma_bias: float = 0.5  # Gaussian bias step
-    evolve_bias: bool = True  # False: biases are never touched (obstacle experiment: all 0)
-    weight_bound: float = 10.0  # weights clipped to [-bound, bound] (NERD: +-10)
-    bias_bound: float = 10.0  # biases clipped to [-bound, bound] (NERD: +-10)
-    new_weight: float = 3.0  # new synapse weight ~ U(-new_weight, new_weight)
-    max_hidden: int = 50  # no neuron insertion beyond this many hidden neurons (NERD: 50)
-    require_change: bool = True  # redraw a pass that left the child equal to its parent
-    chain: str = "ens3mj"  # "nerd": NERD's operator chain and rates (NERD), bounds and
-    #                         max_hidden and evolve_bias from here
+    # Every default is tasks/_defaults.yaml's `variation` section (the one source; the
+    # meaning of each key is commented there and justified in docs/algorithm.md)
+    p_insert_neuron: float = _default("p_insert_neuron")  # per non-input neuron
+    p_delete_neuron: float = _default("p_delete_neuron")  # per hidden neuron
+    p_insert_synapse: float = _default("p_insert_synapse")  # per non-input neuron
+    p_delete_synapse: float = _default("p_delete_synapse")  # per synapse
+    p_change_weight: float = _default("p_change_weight")  # per synapse
+    sigma_weight: float = _default("sigma_weight")  # Gaussian weight step
+    p_change_bias: float = _default("p_change_bias")  # per non-input neuron, with evolve_bias
+    sigma_bias: float = _default("sigma_bias")  # Gaussian bias step
+    evolve_bias: bool = _default("evolve_bias")  # False: biases are never touched (all 0)
+    weight_bound: float = _default("weight_bound")  # weights clipped to [-bound, bound]
+    bias_bound: float = _default("bias_bound")  # biases clipped to [-bound, bound]
+    new_weight: float = _default("new_weight")  # new synapse weight ~ U(-new_weight, new_weight)
+    max_hidden: int = _default("max_hidden")  # no neuron insertion beyond this many hidden
+    require_change: bool = _default("require_change")  # redraw a pass that changed nothing
+    chain: str = _default("chain")  # "nerd": NERD's operator chain and rates (NERD), bounds,
+    #                                 max_hidden and evolve_bias from here
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
