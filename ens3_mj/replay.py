@@ -214,14 +214,15 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
         open_stream,
         replay_line,
     )
+    from .recording import entities as E
 
     rec = open_stream(REPLAY_APP_ID, None, out, spawn=spawn,
-                      blueprint=default_blueprint(spec, "start"))
+                      blueprint=default_blueprint(spec, E.START))
     try:
         rec.send_recording_name(f"replay {spec.name}")
         log_scene(rec, spec)
         log_network(rec, genome, static=True)
-        rec.log("/replay/fitness", rr.SeriesLines(names=["fitness"], colors=[(215, 50, 40)]),
+        rec.log(E.REPLAY_FITNESS, rr.SeriesLines(names=["fitness"], colors=[(215, 50, 40)]),
                 static=True)
         rollout = Rollout(spec)
         stride = spec.steps + 1
@@ -232,11 +233,11 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
         for k in range(starts):
             res = rollout.run(genome, seed + k, trace=True)
             results.append(res)
-            log_episode(rec, spec, res, "start", k, k * stride)
+            log_episode(rec, spec, res, E.START, k, k * stride)
             rec.reset_time()
-            rec.set_time("start", sequence=k)
-            rec.set_time("step", sequence=k * stride)
-            rec.log("/replay/fitness", rr.Scalars(res.fitness))
+            rec.set_time(E.START, sequence=k)
+            rec.set_time(E.STEP, sequence=k * stride)
+            rec.log(E.REPLAY_FITNESS, rr.Scalars(res.fitness))
             rec.reset_time()
             if res.trace:
                 strips.append(res.trace["pose"][:, :2])
@@ -245,7 +246,7 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
             print(f"start {k}: seed {seed + k}  fitness {res.fitness:9.2f}  steps {res.steps:5d}"
                   f"  {end}", flush=True)
         if strips:
-            rec.log("/arena/all_paths", rr.LineStrips2D(
+            rec.log(E.ALL_PATHS, rr.LineStrips2D(
                 strips, colors=[PATH_COLORS[k % len(PATH_COLORS)] for k in range(len(strips))],
                 radii=[0.0015], labels=[f"start {k}" for k in range(len(strips))],
                 show_labels=False), static=True)
@@ -253,7 +254,7 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
         lines += ["", f"mean fitness {fitness.mean():.2f} over {starts} start(s)"]
         if results:
             lines += ["", replay_line(results[0], spec)]
-        rec.log("/summary", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
+        rec.log(E.SUMMARY, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
                 static=True)
     finally:
         close_stream(rec)

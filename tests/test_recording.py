@@ -434,3 +434,58 @@ def test_every_snippet_of_docs_rerun_md_runs(run_dir: Path, tmp_path: Path) -> N
         with contextlib.redirect_stdout(buf):
             exec(compile(code.replace("RUN_DIR", str(run)), "docs/rerun.md", "exec"), {})
         assert buf.getvalue().strip(), code
+
+
+def _defined_entities() -> set[str]:
+    """Every entity path ens3_mj.recording.entities defines (statistics under EVOLUTION)."""
+    from ens3_mj.recording import entities as E
+
+    return {v for k, v in vars(E).items() if k.isupper() and isinstance(v, str)
+            and v.startswith("/")}
+
+
+def test_every_recorded_entity_is_defined_once_in_entities(run_dir: Path, tmp_path: Path
+                                                           ) -> None:
+    """Evolve's and replay's recordings hold only entities of `recording.entities` (the
+    statistics as `entities.evolution(name)`), so a path cannot be spelled two ways."""
+    from ens3_mj.recording import entities as E
+
+    defined = _defined_entities()
+    out = tmp_path / "replay.rrd"
+    r = _replay(str(run_dir), "starts=2", "steps=30", f"out={out}")
+    assert r.returncode == 0, r.stderr
+    for path in (run_dir / "recording.rrd", out):
+        for entity in _chunks(path):
+            if entity.startswith("/__") or entity == "/":  # Rerun's own (properties)
+                continue
+            assert entity in defined or entity.startswith(E.EVOLUTION + "/"), (path, entity)
+    stats = [e for e in _chunks(run_dir / "recording.rrd") if e.startswith(E.EVOLUTION + "/")]
+    assert sorted(stats) == sorted(E.evolution(n) for n in E.STATISTICS)
+    assert E.EVOLUTION_POPULATION == E.evolution("population")
+    assert E.EVOLUTION_EVALS_PER_S == E.evolution("evals_per_s")
+    with pytest.raises(ValueError, match="not a statistic"):
+        E.evolution("fitness/bets")
+
+
+def test_recorded_outlines_and_robot_are_the_layout_and_the_model(run_dir: Path) -> None:
+    """The arena drawn is the layout simulated; the robot drawn has the compiled model's size."""
+    from ens3_mj.config import load_spec
+    from ens3_mj.recording import entities as E
+    from ens3_mj.robot import dimensions
+
+    chunks = _chunks(run_dir / "recording.rrd")
+    walls, obstacles = load_spec("obstacle").layout.outlines()
+    logged = _rows(chunks[E.OBSTACLES], "LineStrips2D:strips")[0][1]
+    assert len(logged) == len(obstacles)
+    for strip, outline in zip(logged, obstacles, strict=True):
+        np.testing.assert_allclose(np.array(strip), outline, atol=1e-6)
+    logged_walls = _rows(chunks[E.WALLS], "LineStrips2D:strips")[0][1]
+    for strip, outline in zip(logged_walls, walls, strict=True):
+        np.testing.assert_allclose(np.array(strip), outline, atol=1e-6)
+    dims = dimensions()
+    half = _rows(chunks[E.ROBOT_WHEELS], "Boxes2D:half_sizes")[0][1]
+    np.testing.assert_allclose(half, [[dims.wheel_radius, dims.wheel_half_width]] * 2, rtol=1e-6)
+    centres = _rows(chunks[E.ROBOT_WHEELS], "Boxes2D:centers")[0][1]
+    np.testing.assert_allclose(centres, [[0, dims.wheel_y], [0, -dims.wheel_y]], atol=1e-7)
+    body = np.array(_rows(chunks[E.ROBOT_BODY], "LineStrips2D:strips")[0][1][0])
+    np.testing.assert_allclose(np.hypot(body[:, 0], body[:, 1]), dims.body_radius, rtol=1e-6)

@@ -342,26 +342,30 @@ def _record(out: Path | None, spec: TaskSpec, name: str, result: LoopResult,
         return
     import rerun as rr
 
+    from ..recording import TRANSFER_APP_ID
+    from ..recording import entities as E
+
     part = out.with_name(f".{out.name}.{os.getpid()}.part")
-    rec = rr.RecordingStream("ens3-mj-transfer", recording_id=name)
+    rec = rr.RecordingStream(TRANSFER_APP_ID, recording_id=name)
     rec.save(str(part))
     try:
         steps = np.arange(result.steps)
         prox = np.array([r.proximity for r in result.records], dtype=float).reshape(-1, 8)
         motors = np.array(controller.motors).reshape(-1, 2)
-        idx = [rr.TimeColumn("step", sequence=steps)]
-        rec.send_columns("robot/proximity", indexes=idx,
+        idx = [rr.TimeColumn(E.STEP, sequence=steps)]
+        rec.send_columns(E.TRANSFER_PROXIMITY, indexes=idx,
                          columns=rr.Scalars.columns(scalars=prox))
-        rec.send_columns("robot/motors", indexes=idx, columns=rr.Scalars.columns(scalars=motors))
+        rec.send_columns(E.TRANSFER_MOTORS, indexes=idx,
+                         columns=rr.Scalars.columns(scalars=motors))
         if spec.uses_light:
             light = np.array(controller.light).reshape(-1, 8)
-            rec.send_columns("robot/light", indexes=idx,
+            rec.send_columns(E.TRANSFER_LIGHT, indexes=idx,
                              columns=rr.Scalars.columns(scalars=light))
-        rec.log("arena/odometry_path", rr.LineStrips2D([path[:, :2]], colors=[(220, 60, 60)]),
+        rec.log(E.TRANSFER_ODOMETRY_PATH, rr.LineStrips2D([path[:, :2]], colors=[(220, 60, 60)]),
                 static=True)
         if sim_path is not None:
-            rec.log("arena/sim_path", rr.LineStrips2D([sim_path[:, :2]],
-                                                      colors=[(60, 60, 220)]), static=True)
+            rec.log(E.TRANSFER_SIM_PATH, rr.LineStrips2D([sim_path[:, :2]],
+                                                         colors=[(60, 60, 220)]), static=True)
         rec.flush()
         rec.disconnect()
         os.replace(part, out)
