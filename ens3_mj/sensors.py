@@ -42,7 +42,8 @@ the composer task and the evaluator share one code path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -106,11 +107,18 @@ def angular_sensitivity(cos_angle: np.ndarray) -> np.ndarray:
     return np.where(theta < np.radians(ACCEPTANCE_DEG), np.cos(1.5 * theta), 0.0)
 
 
+def _noise_default(name: str) -> Any:
+    """A dataclass default factory: robot.noise.`name` of tasks/_defaults.yaml."""
+    return field(default_factory=lambda: float(default(f"robot.noise.{name}")))
+
+
 @dataclass(frozen=True)
 class NoiseLevels:
-    proximity: float = 0.10  # multiplicative, uniform +-
-    proximity_floor: float = 10.0  # additive, uniform 0..floor
-    light: float = 0.05  # multiplicative, uniform +-
+    """Sensor noise levels; the defaults are tasks/_defaults.yaml's robot.noise."""
+
+    proximity: float = _noise_default("proximity")  # multiplicative, uniform +-
+    proximity_floor: float = _noise_default("proximity_floor")  # additive, uniform 0..floor
+    light: float = _noise_default("light")  # multiplicative, uniform +-
 
 
 def _name_ids(model: mujoco.MjModel, objtype: mujoco.mjtObj, names: list[str]) -> np.ndarray:

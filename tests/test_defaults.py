@@ -12,7 +12,7 @@ from ens3_mj import defaults
 from ens3_mj.config import RobotSpec, compose, to_dict
 from ens3_mj.ens3.algorithm import ENS3Config
 from ens3_mj.ens3.variation import VariationParams
-from ens3_mj.sensors import MEASURED_IR_DEFAULTS
+from ens3_mj.sensors import MEASURED_IR_DEFAULTS, NoiseLevels
 
 
 def test_dataclass_defaults_are_the_yaml_defaults():
@@ -22,6 +22,9 @@ def test_dataclass_defaults_are_the_yaml_defaults():
                 "latency_steps", "ir_model"):
         assert getattr(robot, key) == yaml["robot"][key], key
     assert robot.noise == yaml["robot"]["noise"]
+    levels = NoiseLevels()
+    assert (levels.proximity, levels.proximity_floor, levels.light) == tuple(
+        yaml["robot"]["noise"][k] for k in ("proximity", "proximity_floor", "light"))
     assert MEASURED_IR_DEFAULTS == yaml["robot"]["ir"]
     assert VariationParams().to_dict() == yaml["variation"]
     cfg = ENS3Config()
@@ -40,6 +43,7 @@ def test_a_task_without_overrides_gets_the_dataclass_defaults():
 def test_changing_the_yaml_changes_every_default(monkeypatch):
     changed = copy.deepcopy(defaults._tree())
     changed["robot"]["noise"]["motor"] = 0.25
+    changed["robot"]["noise"]["light"] = 0.2
     changed["robot"]["physics_timestep"] = 0.01
     changed["variation"]["p_insert_neuron"] = 0.5
     changed["population"] = 12
@@ -47,6 +51,7 @@ def test_changing_the_yaml_changes_every_default(monkeypatch):
     assert RobotSpec().noise["motor"] == 0.25 and RobotSpec().physics_timestep == 0.01
     assert RobotSpec(noise={"proximity": 0.1}).noise_level("motor") == 0.25
     assert VariationParams().p_insert_neuron == 0.5
+    assert NoiseLevels().light == 0.2
     assert ENS3Config().population == 12
 
 
