@@ -1,6 +1,6 @@
-"""The MJCF against its Python copies: robot dimensions, the timestep, the `home` keyframe and the
-visual/collision classes. The Python constants are read by code that never compiles the model
-(arena clearance, analysis, serial transfer), so these tests are what ties them to models/."""
+"""The MJCF and the Python that uses it: robot dimensions (read from the compiled model by
+`ens3_mj.robot.dimensions`, and no literal copy of them left in the package), the one timestep,
+the `home` keyframe and the visual/collision classes."""
 
 from __future__ import annotations
 
