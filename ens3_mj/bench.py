@@ -50,7 +50,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from .cli import print_help, wants_help
+from .cli import Key, key_table, parse_keys, print_help, wants_help
 from .config import TaskSpec, load_spec
 from .ens3.genome import Genome
 from .ens3.network import Network
@@ -68,25 +68,27 @@ OUTPUTS = ["motor_left", "motor_right"]
 PAPER = {"generations": 200, "population": 50, "steps": 5000}
 
 
+KEYS = (
+    Key("quick", bool, False, "a small version (about a minute): fewer steps and repetitions"),
+    Key("paper", bool, True, "also time one paper-scale evolve run (not with quick=true)"),
+    Key("population", int, 50, "genomes taken from the bench population", lo=1),
+    Key("steps", int, None, "control steps per episode", lo=0, shown="5000, quick: 1000"),
+    Key("reps", int, None, "interleaved repetitions of every figure", lo=0,
+        shown="3, quick: 1"),
+    Key("seed", int, 0, "episode seed", lo=0),
+    Key("workers", int, 0, "threads and processes of the parallel figures (0 = one per core)",
+        lo=0),
+    Key("composer_steps", int, None, "steps of the composer Environment loop", lo=0,
+        shown="6000, quick: 2000"),
+)
+
+
 def parse(argv: list[str]) -> dict:
-    opts = {"quick": False, "paper": True, "population": 50, "steps": None, "reps": None,
-            "seed": 0, "workers": 0, "composer_steps": None}
-    for a in argv:
-        if wants_help([a]):
-            raise SystemExit(print_help(__doc__, "obstacle", heading=(
-                "The world and the networks come from task=obstacle:")))
-        key, sep, value = a.partition("=")
-        if not sep or key not in opts:
-            raise UserError(f"unknown argument {a!r}; use key=value with keys {', '.join(opts)}")
-        if key in ("quick", "paper"):
-            if value.lower() not in ("true", "false"):
-                raise UserError(f"{key}={value!r} must be true or false")
-            opts[key] = value.lower() == "true"
-        else:
-            try:
-                opts[key] = int(value)
-            except ValueError:
-                raise UserError(f"{key}={value!r} must be a whole number") from None
+    if wants_help(argv):
+        raise SystemExit(print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), "obstacle",
+                                    heading="The world and the networks come from "
+                                            "task=obstacle:"))
+    opts = dict(parse_keys(argv, KEYS).values)
     q = opts["quick"]
     opts["steps"] = opts["steps"] or (1000 if q else 5000)
     opts["reps"] = opts["reps"] or (1 if q else 3)

@@ -22,7 +22,7 @@ import sys
 import mujoco
 import numpy as np
 
-from .cli import print_help, wants_help
+from .cli import Key, key_table, parse_keys, print_help, wants_help
 from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
@@ -190,23 +190,22 @@ def plot(path: str, robots: int = 200) -> None:
                         "an existing, writable folder") from None
 
 
-PROX_KEYS = ("robots", "ir_model")
-
-
-def _proximity_options(opts: dict[str, str]) -> tuple[int, str | None]:
-    """robots=N (drawn robots for the band, 0 = the nominal curve) and ir_model=NAME."""
+def _ir_models() -> tuple[str, ...]:
     from .sensors import IR_MODELS
 
-    try:
-        robots = int(opts.get("robots", 0))
-    except ValueError:
-        robots = -1
-    if robots < 0:
-        raise UserError(f"robots={opts['robots']!r} must be a whole number >= 1")
-    ir_model = opts.get("ir_model")
-    if ir_model is not None and ir_model not in IR_MODELS:
-        raise UserError(f"ir_model={ir_model!r} unknown; use one of {', '.join(IR_MODELS)}")
-    return robots, ir_model
+    return IR_MODELS
+
+
+KEYS = (
+    Key("sensor", str, "proximity", "the sensor to calibrate", choices=("proximity", "light")),
+    Key("plot", str, None, "also write the curves with the measured ones as a PNG"),
+    Key("geometry", str, "plane", "overhead (sensor=light only): the lamp straight above the "
+        "robot; plane: in the plane", choices=("plane", "overhead")),
+    Key("robots", int, 0, "draw N robots and print the 5/50/95 % band (0 = the nominal curve)",
+        lo=0),
+    Key("ir_model", str, None, "the IR model (default: the task's robot.ir_model)",
+        choices=_ir_models, shown="the task's"),
+)
 
 
 def print_band(robots: int, ir_model: str | None = None) -> None:
@@ -218,25 +217,18 @@ def print_band(robots: int, ir_model: str | None = None) -> None:
 
 
 def main(argv: list[str]) -> int:
-    opts = dict(a.split("=", 1) for a in argv if "=" in a)
     if wants_help(argv):
-        return print_help(__doc__, "light", prefix="robot.", heading=(
-            "The sensor model takes the robot settings of task=light:"))
-    unknown = [a for a in argv
-               if "=" not in a or a.split("=", 1)[0] not in ("sensor", "plot", "geometry",
-                                                             *PROX_KEYS)]
-    if unknown:
-        raise UserError(f"unknown argument {unknown[0]!r}; use sensor=proximity|light [plot=PNG]"
-                        " [robots=N] [ir_model=NAME] [geometry=overhead]")
-    robots, ir_model = _proximity_options(opts)
-    if "plot" in opts:
-        plot(opts["plot"], robots or 200)
-        print(f"wrote {opts['plot']}", file=sys.stderr)
-        if "sensor" not in opts:
+        return print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), "light", prefix="robot.",
+                          heading="The sensor model takes the robot settings of task=light:")
+    args = parse_keys(argv, KEYS)
+    robots, ir_model = args.robots, args.ir_model
+    if "plot" in args.given:
+        plot(args.plot, robots or 200)
+        print(f"wrote {args.plot}", file=sys.stderr)
+        if "sensor" not in args.given:
             return 0
-    sensor = opts.get("sensor", "proximity")
-    geometry = opts.get("geometry", "plane")
-    if geometry not in ("plane", "overhead") or (geometry == "overhead" and sensor != "light"):
+    sensor, geometry = args.sensor, args.geometry
+    if geometry == "overhead" and sensor != "light":
         raise UserError(f"geometry={geometry!r} invalid; use geometry=overhead with sensor=light "
                         "(lamp above the robot) or leave it out (in the plane)")
     if geometry == "overhead":
@@ -246,10 +238,8 @@ def main(argv: list[str]) -> int:
         return 0
     elif sensor == "proximity":
         dist, reading = PROX_MM, proximity_curve(PROX_MM, ir_model)
-    elif sensor == "light":
-        dist, reading = LIGHT_MM, light_curve(LIGHT_MM)
     else:
-        raise UserError(f"sensor={sensor!r} unknown; use sensor=proximity or sensor=light")
+        dist, reading = LIGHT_MM, light_curve(LIGHT_MM)
     print("distance_mm,reading")
     for d, r in zip(dist, reading, strict=True):
         print(f"{d},{int(r)}")

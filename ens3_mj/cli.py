@@ -1,20 +1,28 @@
-"""Shared command-line help: every task key with its default and the comment written beside it
-in the YAML, printed so that `--help | head` ends cleanly.
+"""The command line shared by every command: `key=value` parsing and `--help`.
 
-The comments in tasks/_defaults.yaml and tasks/NAME.yaml are the documentation of the keys, so
-`--help` reads them from the files instead of repeating them in code (they cannot drift).
+Every command but evolve (whose keys are the task config, parsed by Hydra) declares its keys
+once as `Key`s; `parse_keys` turns argv into typed values with one-line errors (exit 2 through
+errors.run_cli) and `key_table` prints the same declaration in `--help`.
+
+For the task keys, the comments in tasks/_defaults.yaml and tasks/NAME.yaml are their
+documentation, so `--help` reads them from the files instead of repeating them in code (they
+cannot drift), printed so that `--help | head` ends cleanly.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from .errors import UserError
 from .paths import tasks_dir
 
 _KEY = re.compile(r"([A-Za-z_]\w*):(?:\s|$)(.*)")
@@ -176,3 +184,218 @@ def help_task(argv: list[str], default: str = "light") -> str:
 
 def wants_help(argv: list[str]) -> bool:
     return any(a in ("-h", "--help", "help") for a in argv)
+
+
+# -- key=value arguments -----------------------------------------------------------------------
+# Every command except evolve (Hydra overrides) declares its keys once, as a tuple of `Key`s:
+# parsing, the one-line errors and the key table of `--help` all come from that declaration.
+
+_TRUE = ("true", "1", "yes")
+_FALSE = ("false", "0", "no")
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+@dataclass(frozen=True)
+class Key:
+    """One `key=value` argument: its type, default, one line of help and the values it takes.
+
+    `type` is int, float, str, bool or Path; `many` takes a comma-separated list of them.
+    `lo`/`hi` bound numbers (`lo_open`: strictly above `lo`; floats must be finite);
+    `choices` lists the allowed values (or a function that lists them, for tasks and other
+    sets known only at run time). `shown` is the default as `--help` prints it, where the
+    value itself says little ("required", "the task's robot.max_speed")."""
+
+    name: str
+    type: type = str
+    default: Any = None
+    help: str = ""
+    choices: Sequence[Any] | Callable[[], Sequence[Any]] | None = None
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    many: bool = False
+    shown: str | None = None
+    example: str | None = None  # the value the error messages suggest (default: the default)
+
+    def allowed(self) -> Sequence[Any] | None:
+        return self.choices() if callable(self.choices) else self.choices
+
+    def shown_default(self) -> str:
+        if self.shown is not None:
+            return self.shown
+        d = self.default
+        if d is None:
+            return "none"
+        if isinstance(d, bool):
+            return "true" if d else "false"
+        if isinstance(d, list | tuple):
+            return ",".join(str(x) for x in d)
+        if isinstance(d, float):
+            return f"{d:g}"
+        return str(d)
+
+    def _example(self) -> str:
+        if self.example is not None:
+            return f"{self.name}={self.example}"
+        if self.default is not None and not isinstance(self.default, list | tuple):
+            return f"{self.name}={self.shown_default()}"
+        if self.many:
+            return f"{self.name}=" + (",".join(str(x) for x in self.default)
+                                      if self.default else "0,1,2" if self.type is int
+                                      else "a,b")
+        return f"{self.name}={1 if self.lo is None else max(int(self.lo) + self.lo_open, 0)}"
+
+    def _range(self) -> str:
+        kind = "a finite number" if self.type is float else "a whole number"
+        if self.type is int and self.lo is not None and self.hi is not None:
+            return f"{kind} in [{_num(self.lo)}, {_num(self.hi)}]"
+        low = "" if self.lo is None else f"{'>' if self.lo_open else '>='} {_num(self.lo)}"
+        high = "" if self.hi is None else f"<= {_num(self.hi)}"
+        return " and ".join(x for x in (f"{kind} {low}".strip(), high) if x)
+
+    def _one(self, raw: str, shown: str) -> Any:
+        """One value (an item of a list, or the whole value) from its text."""
+        if self.type is bool:
+            low = raw.lower()
+            if low not in _TRUE + _FALSE:
+                raise UserError(f"{self.name}={shown!r} must be true or false")
+            return low in _TRUE
+        if self.type in (int, float):
+            try:
+                v = self.type(raw)
+            except ValueError:
+                what = "an integer" if self.type is int else "a number"
+                raise UserError(f"{self.name}={shown!r} is not {what}; give e.g. "
+                                f"{self._example()}") from None
+        else:
+            v = self.type(raw)
+        return self._within(v, shown)
+
+    def _within(self, v: Any, shown: str) -> Any:
+        if self.type in (int, float):
+            bad = (self.type is float and not math.isfinite(v)) or (
+                self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo)) or (
+                self.hi is not None and v > self.hi)
+            if bad:
+                raise UserError(f"{self.name}={shown} is out of range: it must be "
+                                f"{self._range()}; give e.g. {self._example()}")
+        allowed = self.allowed()
+        if allowed is not None and v not in allowed:
+            raise UserError(f"{self.name}={shown!r} is not one of "
+                            f"{', '.join(str(c) for c in allowed)}")
+        return v
+
+    def check(self, value: Any) -> Any:
+        """`value` (already typed, as a library caller passes it) checked as `parse` checks
+        text: the same ranges, choices and messages."""
+        if value is None:
+            return value
+        items = value if self.many else [value]
+        for v in items:
+            if self.type in (int, float) and (isinstance(v, bool) or not isinstance(
+                    v, int | float) or (self.type is int and not float(v).is_integer())):
+                what = "an integer" if self.type is int else "a number"
+                raise UserError(f"{self.name}={v!r} is not {what}; give e.g. {self._example()}")
+            self._within(v, v if self.type in (int, float) else str(v))
+        return value
+
+    def parse(self, raw: str) -> Any:
+        """The typed value of `raw`, or a UserError naming the key, the value and the fix."""
+        if not self.many:
+            return self._one(raw, raw)
+        items = [x.strip() for x in raw.split(",") if x.strip()]
+        if not items:
+            raise UserError(f"{self.name}= is empty; give e.g. {self._example()}")
+        return [self._one(x, raw if len(items) == 1 else x) for x in items]
+
+
+@dataclass
+class Args:
+    """Parsed arguments: typed `values` (every declared key, defaults filled in), the keys the
+    user `given`, the words without `=` (`positional`) and undeclared `extra` key=value pairs
+    (for commands that pass them on)."""
+
+    values: dict[str, Any]
+    given: frozenset[str] = frozenset()
+    positional: list[str] = field(default_factory=list)
+    extra: list[str] = field(default_factory=list)
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self.__dict__["values"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    def get(self, name: str, default: Any = None) -> Any:
+        return self.values[name] if name in self.given else default
+
+
+def parse_keys(argv: Sequence[str], keys: Sequence[Key], *, hint: str = "see --help",
+               positional: int = 0, extra: bool = False, raw: bool = False) -> Args:
+    """Parse `key=value` words against `keys`: an unknown key (unless `extra`), a word without
+    `=` (beyond `positional` of them) or a bad value is one UserError. A key given twice keeps
+    its last value, as Hydra does. `raw`: keep the values as text (only names checked), for a
+    command that checks them in its own order."""
+    by_name = {k.name: k for k in keys}
+    values = {k.name: k.default for k in keys}
+    given: set[str] = set()
+    words: list[str] = []
+    rest: list[str] = []
+    for a in argv:
+        name, sep, value = a.partition("=")
+        if not sep:
+            if len(words) < positional and not a.startswith("-"):
+                words.append(a)
+                continue
+            raise UserError(f"argument {a!r} is not key=value; {hint}")
+        if name not in by_name:
+            if extra:
+                rest.append(a)
+                continue
+            raise UserError(f"unknown key {name!r}; use {', '.join(by_name)}")
+        values[name] = value if raw else by_name[name].parse(value)
+        given.add(name)
+    return Args(values, frozenset(given), words, rest)
+
+
+def key_table(keys: Sequence[Key]) -> str:
+    """The `--help` lines of `keys`: `  key=  help [default]`."""
+    width = max((len(k.name) for k in keys), default=0) + 1
+    lines = ["keys (key=value; default in brackets):"]
+    for k in keys:
+        lines.append(f"  {k.name + '=':<{width + 1}} {k.help} [{k.shown_default()}]")
+    return "\n".join(lines)
+
+
+def help_table(keys: Sequence[Key]) -> dict[str, tuple[str, str]]:
+    """{key: (default as shown, help line)}."""
+    return {k.name: (k.shown_default(), k.help) for k in keys}
+
+
+def dataclass_keys(cls: type, *keys: Key) -> tuple[Key, ...]:
+    """`keys` with their defaults taken from the same-named fields of the dataclass `cls`, so
+    that a command's settings class stays the one source of its defaults."""
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = []
+    for k in keys:
+        f = fields.get(k.name)
+        if f is not None and f.default is not dataclasses.MISSING:
+            k = dataclasses.replace(k, default=f.default)
+        elif f is not None and f.default_factory is not dataclasses.MISSING:
+            k = dataclasses.replace(k, default=f.default_factory())
+        out.append(k)
+    return tuple(out)
+
+
+def settings_of(cls: type, args: Args, **more: Any) -> Any:
+    """An instance of the dataclass `cls` from the keys the user gave (the rest: its
+    defaults) and `more`."""
+    return cls(**{k: args.values[k] for k in args.given}, **more)

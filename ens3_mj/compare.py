@@ -4,15 +4,8 @@
     python -m ens3_mj.compare out=cmp seeds=0,1,2,3,4 transfer=0
     python -m ens3_mj.compare out=/tmp/tiny steps=60 generations=2 population=4 starts=2
 
-Keys (every other key=value goes to each evolve run, e.g. steps=, generations=, population=):
-  out=DIR           where the runs (DIR/runs/TASK-ALGORITHM-seedS) and the report go
-                    (default: comparison); finished runs there are reused, stopped ones resumed
-  tasks=A,B         tasks (default: obstacle,light; their own generations and steps)
-  algorithms=A,B    default ens3,neat,cmaes
-  seeds=0,1,2       master seeds (at least 3 for an interquartile range)
-  workers=N         evaluation processes per run (0 = one per core)
-  starts=K          fresh starts for the claim metrics of each final best (default 10)
-  transfer=S        seconds on the virtual Khepera for the transfer ratio (0: not measured)
+Every key=value not in the table below goes to each evolve run (e.g. steps=, generations=,
+population=).
 
 The rules that make the comparison fair are in docs/algorithm.md ("Comparing algorithms"): the
 same evaluations (population x generations), the ENS3 run's episode seeds for NEAT and CMA-ES
@@ -34,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
 from .errors import UserError, run_cli
 from .rundir import RunDir
 
@@ -55,57 +49,45 @@ class Args:
     overrides: list[str] = field(default_factory=list)
 
 
-def _ints(key: str, text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"{key}={text!r} must be whole numbers separated by commas, e.g. "
-                        f"{key}=0,1,2") from None
-    if not values or min(values) < 0:
-        raise UserError(f"{key}={text!r} must list whole numbers >= 0, e.g. {key}=0,1,2")
-    return values
+def _known_tasks() -> list[str]:
+    from .config import known_tasks
+
+    return known_tasks()
+
+
+def _algorithms() -> tuple[str, ...]:
+    from .algorithms import ALGORITHMS
+
+    return tuple(ALGORITHMS)
+
+
+KEYS = dataclass_keys(
+    Args,
+    Key("out", Path, help="where the runs (DIR/runs/TASK-ALGORITHM-seedS) and the report go; "
+        "finished runs there are reused, stopped ones resumed"),
+    Key("tasks", str, help="tasks (their own generations and steps)", many=True,
+        choices=_known_tasks),
+    Key("algorithms", str, help="algorithms (ens3 among them)", many=True, choices=_algorithms),
+    Key("seeds", int, help="master seeds (at least 3 for an interquartile range)", many=True,
+        lo=0),
+    Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
+    Key("starts", int, help="fresh starts for the claim metrics of each final best", lo=1),
+    Key("transfer", float, help="seconds on the virtual Khepera for the transfer ratio "
+        "(0: not measured)", lo=0.0),
+)
+#: Keys compare sets itself for each run.
+PER_RUN = ("task", "seed", "algorithm", "resume", "episodes_from", "log")
 
 
 def parse_args(argv: list[str]) -> Args:
-    from .algorithms import ALGORITHMS
-    from .config import known_tasks
-
-    a = Args()
-    for arg in argv:
-        if "=" not in arg:
-            raise UserError(f"argument {arg!r} is not key=value; see python -m ens3_mj.compare "
-                            "--help")
-        key, value = arg.split("=", 1)
-        if key == "out":
-            a.out = Path(value)
-        elif key == "tasks":
-            a.tasks = [t for t in value.split(",") if t]
-            bad = [t for t in a.tasks if t not in known_tasks()]
-            if bad or not a.tasks:
-                raise UserError(f"tasks={value!r}: unknown task {bad[0] if bad else ''!r}; "
-                                f"known tasks: {', '.join(known_tasks())}")
-        elif key == "algorithms":
-            a.algorithms = [t for t in value.split(",") if t]
-            bad = [t for t in a.algorithms if t not in ALGORITHMS]
-            if bad or not a.algorithms:
-                raise UserError(f"algorithms={value!r}: use some of {', '.join(ALGORITHMS)}")
-        elif key == "seeds":
-            a.seeds = _ints(key, value)
-        elif key in ("workers", "starts"):
-            setattr(a, key, _ints(key, value)[0])
-        elif key == "transfer":
-            try:
-                a.transfer = float(value)
-            except ValueError:
-                raise UserError(f"transfer={value!r} must be seconds (0 = not measured)") from None
-        elif key in ("task", "seed", "algorithm", "resume", "episodes_from", "log"):
+    """The declared keys; every other key=value goes to each evolve run."""
+    parsed = parse_keys(argv, KEYS, hint="see python -m ens3_mj.compare --help", extra=True)
+    for arg in parsed.extra:
+        key = arg.split("=", 1)[0]
+        if key in PER_RUN:
             raise UserError(f"{key}= is set by compare for each run; use tasks=, seeds=, "
                             "algorithms= instead")
-        else:
-            a.overrides.append(arg)
-    if a.starts < 1:
-        raise UserError("starts must be at least 1")
-    return a
+    return settings_of(Args, parsed, overrides=parsed.extra)
 
 
 # -- running -------------------------------------------------------------------------------
@@ -383,10 +365,8 @@ def report(summaries: list[dict[str, Any]], a: Args, started: str, elapsed: floa
 
 
 def main(argv: list[str]) -> int:
-    if any(x in ("-h", "--help", "help") for x in argv):
-        from .cli import emit
-
-        emit(__doc__)  # ends quietly in a pipe (| head)
+    if wants_help(argv):
+        emit(__doc__.rstrip() + "\n\n" + key_table(KEYS))  # ends quietly in a pipe (| head)
         return 0
     from .ens3.genome import atomic_write_text
 

@@ -4,18 +4,6 @@
     python -m ens3_mj.replay runs/obs3 generation=150 starts=5  # genomes/gen_0150.json, 5 starts
     python -m ens3_mj.replay runs/obs3 task=obstacle_test starts=8 out=gen.rrd   # generalisation
 
-Keys:
-  generation=N   replay genomes/gen_NNNN.json (default: best.json, the best overall)
-  task=NAME      run it in another task's arena (default: the run's own task); the robot
-                 settings stay the run's, the episode length too unless steps= is given
-  seed=S         episode seed of the first start (default: the seed that generation was
-                 evaluated with, so start 0 repeats what evolution saw)
-  starts=K       K episodes with seeds S, S+1, ..., S+K-1, i.e. K different start poses
-  steps=T        control steps per episode (default: the run's)
-  out=FILE.rrd   where to write (default: RUN_DIR/replay_best.rrd or replay_gen_NNNN.rrd,
-                 with _TASK appended for another task)
-  spawn=true     also stream to a Rerun viewer started on this machine
-
 The recording has timelines `start` (episode number) and `step` (the episodes laid end to end:
 start k begins at step k * (steps + 1)); see docs/rerun.md.
 """
@@ -28,12 +16,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .cli import help_task, print_help, wants_help
+from .cli import (
+    Key,
+    dataclass_keys,
+    help_task,
+    key_table,
+    parse_keys,
+    print_help,
+    settings_of,
+    wants_help,
+)
 from .config import MAX_SEED, MAX_STEPS, TaskSpec, compose, to_dict
 from .errors import UserError, run_cli
 from .rundir import RunDir
 
-KEYS = ("generation", "task", "seed", "starts", "steps", "out", "spawn")
 PATH_COLORS = [(40, 120, 220), (228, 26, 28), (77, 175, 74), (152, 78, 163), (255, 127, 0),
                (166, 86, 40), (247, 129, 191), (0, 160, 160)]
 
@@ -53,47 +49,33 @@ class ReplayArgs:
 MAX_STARTS = 1000
 
 
-def _whole(key: str, value: str, minimum: int, maximum: int = 10**9) -> int:
-    try:
-        n = int(value)
-    except (TypeError, ValueError):
-        n = minimum - 1
-    if not minimum <= n <= maximum:
-        raise UserError(f"{key}={value!r} must be a whole number in [{minimum}, {maximum}]")
-    return n
+KEYS = dataclass_keys(
+    ReplayArgs,
+    Key("generation", int, help="replay genomes/gen_NNNN.json", lo=0,
+        shown="best.json, the best overall"),
+    Key("task", help="run it in another task's arena; the robot settings stay the run's, the "
+        "episode length too unless steps= is given", shown="the run's own task"),
+    Key("seed", int, help="episode seed of the first start", lo=0, hi=MAX_SEED,
+        shown="the seed that generation was evaluated with, so start 0 repeats what evolution "
+              "saw"),
+    Key("starts", int, help="K episodes with seeds S, S+1, ..., S+K-1 (K start poses)", lo=1,
+        hi=MAX_STARTS),
+    Key("steps", int, help="control steps per episode", lo=1, hi=MAX_STEPS, shown="the run's"),
+    Key("out", Path, help="the .rrd file to write",
+        shown="RUN_DIR/replay_best.rrd or replay_gen_NNNN.rrd, _TASK appended for another task"),
+    Key("spawn", bool, help="also stream to a Rerun viewer started on this machine"),
+)
+USAGE = ("usage: python -m ens3_mj.replay RUN_DIR [generation=N] [task=NAME] [seed=S] "
+         "[starts=K] [steps=T] [out=FILE.rrd] [spawn=true]")
 
 
 def parse_args(argv: list[str]) -> ReplayArgs:
-    positional = [a for a in argv if "=" not in a]
-    if len(positional) != 1 or positional[0].startswith("-"):
-        raise UserError("usage: python -m ens3_mj.replay RUN_DIR [generation=N] [task=NAME] "
-                        "[seed=S] [starts=K] [steps=T] [out=FILE.rrd] [spawn=true]")
-    args = ReplayArgs(Path(positional[0]))
-    for a in argv:
-        if "=" not in a:
-            continue
-        key, value = a.split("=", 1)
-        if key not in KEYS:
-            raise UserError(f"unknown key {key!r}; use {', '.join(k + '=' for k in KEYS)}")
-        if key == "generation":
-            args.generation = _whole(key, value, 0)
-        elif key == "seed":
-            args.seed = _whole(key, value, 0, MAX_SEED)
-        elif key == "starts":
-            args.starts = _whole(key, value, 1, MAX_STARTS)
-        elif key == "steps":
-            args.steps = _whole(key, value, 1, MAX_STEPS)
-        elif key == "task":
-            args.task = value
-        elif key == "out":
-            if not value.endswith(".rrd"):
-                raise UserError(f"out={value!r} must name a .rrd file")
-            args.out = Path(value)
-        elif key == "spawn":
-            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                raise UserError(f"spawn={value!r} must be true or false")
-            args.spawn = value.lower() in ("true", "1", "yes")
-    return args
+    parsed = parse_keys(argv, KEYS, hint=USAGE, positional=1)
+    if len(parsed.positional) != 1:
+        raise UserError(USAGE)
+    if parsed.out is not None and parsed.out.suffix != ".rrd":
+        raise UserError(f"out={str(parsed.out)!r} must name a .rrd file")
+    return settings_of(ReplayArgs, parsed, run_dir=Path(parsed.positional[0]))
 
 
 def _history(run_dir: Path) -> dict[int, dict[str, str]]:
@@ -150,7 +132,7 @@ def replay_spec(cfg: dict[str, Any], args: ReplayArgs) -> TaskSpec:
 
 def main(argv: list[str]) -> int:
     if wants_help(argv):
-        return print_help(__doc__, help_task(argv), heading=(
+        return print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), help_task(argv), heading=(
             "A run's config.yaml holds these keys, with the run's values; task= replays in "
             "another task's arena."))
     args = parse_args(argv)
@@ -178,7 +160,8 @@ def main(argv: list[str]) -> int:
     seed = args.seed
     if seed is None:
         row = _history(args.run_dir).get(generation) if generation is not None else None
-        seed = _whole("episode_seed", row["episode_seed"], 0, MAX_SEED) if row else cfg["seed"]
+        seed = (Key("episode_seed", int, lo=0, hi=MAX_SEED).parse(row["episode_seed"]) if row
+                else cfg["seed"])
     if seed + args.starts - 1 > MAX_SEED:
         raise UserError(f"seed={seed} with starts={args.starts} runs past the largest episode "
                         f"seed {MAX_SEED}; give a smaller seed=")

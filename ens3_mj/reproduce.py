@@ -38,7 +38,7 @@ from .analysis import (
     turning_radius,
     without_lamps,
 )
-from .cli import print_help, wants_help
+from .cli import Key, dataclass_keys, key_table, parse_keys, print_help, settings_of, wants_help
 from .config import TaskSpec, load_spec
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
@@ -527,49 +527,38 @@ def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float
     atomic_write_text(s.docs / "results.json", json.dumps(results, indent=1, default=str))
 
 
+KEYS = dataclass_keys(
+    Settings,
+    Key("seeds", int, help="seeds per experiment", lo=1),
+    Key("claims", int, help="claims to measure, comma-separated", many=True,
+        choices=tuple(CLAIMS)),
+    Key("runs", Path, help="folder of the run folders (TASK-seedS); finished ones are reused",
+        shown="runs/repro, quick: runs/repro-quick"),
+    Key("quick", bool, help="a small version of everything (a pipeline check, not a result)"),
+    Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
+    Key("docs", Path, help="folder of the figures and results.json",
+        shown="docs/repro, quick: runs/repro-quick/docs"),
+    Key("report", Path, help="the report", shown="REPRODUCTION.md, quick: REPRODUCTION-quick.md"),
+    Key("evolve_steps", int, help="steps per evaluation during evolution (0 = the paper's 5000)",
+        lo=0),
+)
+
+
 def parse(argv: list[str]) -> Settings:
-    s = Settings()
-    for a in argv:
-        if "=" not in a:
-            raise UserError(f"argument {a!r} is not key=value; see --help")
-        k, v = a.split("=", 1)
-        if k in ("seeds", "workers", "evolve_steps", "claims") and not all(
-                x.strip().isdigit() for x in v.split(",")):
-            raise UserError(f"{k}={v!r}: give " + ("comma-separated claim numbers, e.g. "
-                            "claims=1,4" if k == "claims" else "a whole number, e.g. seeds=3"))
-        if k == "seeds":
-            s.seeds = int(v)
-        elif k == "claims":
-            s.claims = tuple(int(x) for x in v.split(","))
-        elif k == "runs":
-            s.runs = Path(v)
-        elif k == "quick":
-            s.quick = v.lower() in ("1", "true", "yes")
-        elif k == "workers":
-            s.workers = int(v)
-        elif k == "docs":
-            s.docs = Path(v)
-        elif k == "report":
-            s.report = Path(v)
-        elif k == "evolve_steps":
-            s.evolve_steps = int(v)
-        else:
-            raise UserError(f"unknown key {k!r}; use seeds, claims, runs, quick, workers, docs, "
-                            "report, evolve_steps")
-    if s.quick and "runs" not in " ".join(argv):
+    args = parse_keys(argv, KEYS)
+    s = settings_of(Settings, args)
+    s.claims = tuple(s.claims)
+    if s.quick and "runs" not in args.given:
         s.runs = Path("runs/repro-quick")
-    if s.quick and "report" not in " ".join(argv):
+    if s.quick and "report" not in args.given:
         s.report = Path("REPRODUCTION-quick.md")
-        s.docs = Path("runs/repro-quick/docs") if "docs" not in " ".join(argv) else s.docs
-    bad = [c for c in s.claims if c not in CLAIMS]
-    if bad or s.seeds < 1:
-        raise UserError(f"claims must be among 1..7 and seeds >= 1 (got {s.claims}, {s.seeds})")
+        s.docs = Path("runs/repro-quick/docs") if "docs" not in args.given else s.docs
     return s
 
 
 def main(argv: list[str]) -> int:
     if wants_help(argv):
-        return print_help(__doc__, "obstacle", heading=(
+        return print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), "obstacle", heading=(
             "Each experiment runs with its task's defaults (tasks/obstacle.yaml, "
             "tasks/light.yaml; see python -m ens3_mj.evolve task=light --help):"))
     s = parse(argv)

@@ -11,9 +11,6 @@ The grid is data (tasks/_study.yaml, or grid=FILE): cells of config overrides on
 world. A key the tasks do not have is refused in one line. Finished runs (checkpoint at the
 last generation) and their measurements (study_metrics.json in the run folder) are reused, so
 a rerun only does what is missing.
-
-Keys: grid, scale, seeds, cells, runs (default runs/study), report (default STUDY.md), docs
-(figure folder, default docs/study), workers, evaluator (pool|ray), ray_address.
 """
 
 from __future__ import annotations
@@ -31,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
 from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
@@ -41,8 +39,6 @@ EXPERIMENTS = ("obstacle", "light")
 CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
 #: Config keys that say how a run is executed, not what it is: they may differ on reuse.
 EXECUTION_KEYS = {"out", "workers", "evaluator", "ray_address", "log"}
-KEYS = {"grid", "scale", "seeds", "cells", "runs", "report", "docs", "workers", "evaluator",
-        "ray_address"}
 #: The table's columns: (metric key, heading, digits).
 COLUMNS = [("best_F1", "best F1", 0), ("coverage_short", "coverage {h0}", 2),
            ("coverage_long", "coverage {h1}", 2), ("collisions", "collisions / {n}", 1),
@@ -473,42 +469,30 @@ def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[st
 
 # -- command line ------------------------------------------------------------------------------
 
+KEYS = dataclass_keys(
+    Settings,
+    Key("grid", Path, help="the grid: cells of config overrides and scales",
+        shown="tasks/_study.yaml"),
+    Key("scale", help="a scale of the grid (e.g. reduced, paper)", shown="the grid's scale"),
+    Key("seeds", int, help="seeds per cell", lo=1, shown="the grid's seeds", example="3"),
+    Key("cells", str, help="cells to run, comma-separated", many=True, shown="every cell",
+        example="default,cluttered"),
+    Key("runs", Path, help="folder of the run folders (runs/CELL/EXPERIMENT-seedS)"),
+    Key("report", Path, help="the report (and its .json beside it)"),
+    Key("docs", Path, help="folder of the figure"),
+    Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
+    Key("evaluator", help="how each run evaluates", choices=("pool", "ray")),
+    Key("ray_address", help="evaluator=ray: the cluster's host:port"),
+)
+
+
 def parse(argv: list[str]) -> Settings:
-    s = Settings()
-    for a in argv:
-        if "=" not in a:
-            raise UserError(f"argument {a!r} is not key=value; see --help")
-        k, v = a.split("=", 1)
-        if k not in KEYS:
-            raise UserError(f"unknown key {k!r}; use {', '.join(sorted(KEYS))}")
-        if k in ("seeds", "workers") and not v.isdigit():
-            raise UserError(f"{k}={v!r}: give a whole number, e.g. {k}=3")
-        if k == "seeds":
-            s.seeds = int(v)
-            if s.seeds < 1:
-                raise UserError("seeds must be at least 1")
-        elif k == "workers":
-            s.workers = int(v)
-        elif k == "cells":
-            s.cells = [c.strip() for c in v.split(",") if c.strip()]
-        elif k == "evaluator":
-            if v not in ("pool", "ray"):
-                raise UserError(f"evaluator={v!r} unknown; use pool or ray")
-            s.evaluator = v
-        elif k == "ray_address":
-            s.ray_address = v
-        elif k == "scale":
-            s.scale = v
-        else:
-            setattr(s, k, Path(v))
-    return s
+    return settings_of(Settings, parse_keys(argv, KEYS))
 
 
 def main(argv: list[str]) -> int:
-    if any(a in ("-h", "--help") for a in argv):
-        from .cli import emit
-
-        emit(__doc__)  # ends quietly in a pipe (| head)
+    if wants_help(argv):
+        emit(__doc__.rstrip() + "\n\n" + key_table(KEYS))  # ends quietly in a pipe (| head)
         return 0
     s = parse(argv)
     grid = load_grid(s.grid)

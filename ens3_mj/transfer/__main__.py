@@ -26,11 +26,13 @@ import json
 import math
 import os
 import sys
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..cli import Key, help_table, parse_keys
 from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
@@ -41,9 +43,6 @@ from .cli import (
     EXIT_NO_TRANSFER,
     EXIT_OK,
     Session,
-    choice,
-    finite,
-    integer,
     render_help,
     run_command,
     say,
@@ -52,40 +51,51 @@ from .cli import (
 from .loop import LoopResult, StepRecord, check_link, run_loop, stopping
 from .protocol import MAX_SPEED, SUPPORTED_BAUDS, KheperaClient
 from .serial_robot import NonFiniteOutput, SerialRobot
-from .virtual import parse_kv, twin_day, virtual_khepera
+from .virtual import DEFAULT_TWIN_DAY, twin_day, virtual_khepera
 
-KEYS = {"genome", "task", "port", "baud", "duration", "max_speed", "out", "seed", "timeout",
-        "time_scale", "format", "progress", "min_ratio", "robot", "day"}
+MAX_DURATION_S = 3600.0  # one battery; also the virtual Khepera's simulated horizon
+# every key of run and check, declared once: parsing, the one-line errors and --help
+KEY_LIST: tuple[Key, ...] = (
+    Key("genome", help="genome JSON file, or a run folder (its best.json is used)",
+        shown="required"),
+    Key("task", default="light", help="task the genome was evolved for (tasks/NAME.yaml): "
+        "inputs, period, fitness"),
+    Key("port", help="serial device (/dev/ttyUSB0), a pyserial URL (spy://...), or 'virtual' "
+        "for a simulated Khepera on a pty", shown="required"),
+    Key("baud", int, 38400, "baud rate of the robot's mode switch: 9600, 19200, 38400, 57600, "
+        "115200", lo=1, hi=10**7),
+    Key("duration", float, None, "seconds to drive: finite, at least one control period, at "
+        "most 3600", lo=0.0, hi=MAX_DURATION_S, lo_open=True, shown="run 60, check 30",
+        example="30"),
+    Key("max_speed", float, None, "wheel speed for a network output of 1, in pulses/10 ms "
+        "(0 < v <= 127)", lo=0.0, hi=MAX_SPEED, lo_open=True,
+        shown="the task's robot.max_speed", example="10"),
+    Key("timeout", float, 0.3, "seconds to wait for each reply; 4 attempts before a robot "
+        "timeout (0 < t <= 10)", lo=0.0, hi=10.0, lo_open=True),
+    Key("seed", int, 0, "start pose of the simulation (check) and of port=virtual "
+        "(0..2**31-1)", lo=0, hi=2**31 - 1),
+    Key("time_scale", float, 1.0, "port=virtual only: simulated seconds per real second "
+        "(0 < s <= 10)", lo=0.0, hi=10.0, lo_open=True),
+    Key("out", help="write a Rerun recording FILE.rrd (sensors, motors, paths) at the end"),
+    Key("format", default="text", help="text (for people) or json (for scripts, on stdout)",
+        choices=("text", "json")),
+    Key("progress", default="auto", help="a progress line on stderr every 5 s: auto (when "
+        "stderr is a terminal), true, false", choices=("auto", "true", "false")),
+    Key("robot", default="model", help="port=virtual only: model (the task's IR model) or "
+        "measured (a twin of the measured Khepera II, docs/transfer.md)",
+        choices=("model", "measured")),
+    Key("day", int, DEFAULT_TWIN_DAY, "robot=measured only: the calibration day of the twin "
+        "(3, 30, 31)"),
+    Key("min_ratio", float, 0.9, "check only: the verdict 'transfers' needs fitness ratio "
+        "robot/sim >= this", lo=0.0, hi=10.0),
+)
+KEY_BY_NAME = {k.name: k for k in KEY_LIST}
 # key -> (default, one line); `--help` prints these, a test checks every key has one
-HELP: dict[str, tuple[str, str]] = {
-    "genome": ("required", "genome JSON file, or a run folder (its best.json is used)"),
-    "task": ("light", "task the genome was evolved for (tasks/NAME.yaml): inputs, period, "
-                      "fitness"),
-    "port": ("required", "serial device (/dev/ttyUSB0), a pyserial URL (spy://...), or "
-                         "'virtual' for a simulated Khepera on a pty"),
-    "baud": ("38400", "baud rate of the robot's mode switch: 9600, 19200, 38400, 57600, 115200"),
-    "duration": ("run 60, check 30", "seconds to drive: finite, at least one control period, "
-                                     "at most 3600"),
-    "max_speed": ("the task's robot.max_speed", "wheel speed for a network output of 1, in "
-                                                "pulses/10 ms (0 < v <= 127)"),
-    "timeout": ("0.3", "seconds to wait for each reply; 4 attempts before a robot timeout "
-                       "(0 < t <= 10)"),
-    "seed": ("0", "start pose of the simulation (check) and of port=virtual (0..2**31-1)"),
-    "time_scale": ("1", "port=virtual only: simulated seconds per real second (0 < s <= 10)"),
-    "out": ("none", "write a Rerun recording FILE.rrd (sensors, motors, paths) at the end"),
-    "format": ("text", "text (for people) or json (for scripts, on stdout)"),
-    "progress": ("auto", "a progress line on stderr every 5 s: auto (when stderr is a "
-                         "terminal), true, false"),
-    "robot": ("model", "port=virtual only: model (the task's IR model) or measured (a twin of "
-                       "the measured Khepera II, docs/transfer.md)"),
-    "day": ("3", "robot=measured only: the calibration day of the twin (3, 30, 31)"),
-    "min_ratio": ("0.9", "check only: the verdict 'transfers' needs fitness ratio robot/sim "
-                         ">= this"),
-}
+HELP: dict[str, tuple[str, str]] = help_table(KEY_LIST)
+KEYS = set(HELP)
 ONLY_CHECK = {"min_ratio"}
 VIRTUAL_ONLY = {"run": {"seed", "time_scale", "robot", "day"},
                 "check": {"time_scale", "robot", "day"}}
-MAX_DURATION_S = 3600.0  # one battery; also the virtual Khepera's simulated horizon
 PROGRESS_EVERY_S = 5.0
 STOP_DEADLINE_S = 2.0  # how long the final D,0,0 is resent on silence or noise
 MM_PER_PULSE = 1.0 / 12.0
@@ -166,10 +176,12 @@ class Options:
         return int(round(self.duration / self.spec.robot.control_period))
 
 
-def _load_genome(opts: dict[str, str]) -> Genome:
-    if "genome" not in opts:
+def _load_genome(genome: Genome | str | Path | None) -> Genome:
+    if isinstance(genome, Genome):
+        return genome
+    if genome is None or genome == "":
         raise UserError("genome=PATH is required (e.g. genome=runs/light-seed0/best.json)")
-    path = Path(opts["genome"])
+    path = Path(genome)
     if path.is_dir():
         from ..rundir import RunDir
 
@@ -179,8 +191,8 @@ def _load_genome(opts: dict[str, str]) -> Genome:
     return Genome.load(path)
 
 
-def _spec_for(genome: Genome, opts: dict[str, str]) -> TaskSpec:
-    spec = load_spec(opts.get("task", "light"))
+def _spec_for(genome: Genome, task: str | TaskSpec) -> TaskSpec:
+    spec = task if isinstance(task, TaskSpec) else load_spec(task)
     if len(genome.outputs) != MOTORS:
         raise UserError(f"the genome has {len(genome.outputs)} output(s) {genome.outputs[:4]} "
                         f"but a Khepera has {MOTORS} motors; give a genome evolved with the "
@@ -209,33 +221,38 @@ def check_outputs(genome: Genome, spec: TaskSpec, steps: int = 50) -> None:
                                 "another genome")
 
 
-def parse_options(command: str, opts: dict[str, str]) -> Options:
-    """Check every key (cheap ones first, then the genome): any problem is one UserError."""
+def parse_options(command: str, values: Mapping[str, Any],
+                  given: Collection[str] | None = None) -> Options:
+    """Check every key (cheap ones first, then the genome): any problem is one UserError.
+
+    `values`: typed values by key (missing ones take their defaults; `genome` may be a Genome
+    and `task` a TaskSpec); `given`: the keys the caller set (default: those in `values`),
+    for the keys that only apply to check or to port=virtual."""
+    given = set(values if given is None else given)
+    v = {k.name: k.default for k in KEY_LIST}
+    v.update(values)
+    for name, key in KEY_BY_NAME.items():
+        if name not in ("genome", "task"):
+            key.check(v[name])
     if command != "check":
-        for key in ONLY_CHECK & opts.keys():
+        for key in sorted(ONLY_CHECK & given):
             raise UserError(f"{key} only applies to transfer check; drop it")
-    port = opts.get("port", "")
+    port = v["port"] or ""
     if not port:
         raise UserError("port=DEVICE is required (e.g. port=/dev/ttyUSB0, or port=virtual)")
     if port != "virtual":
-        for key in sorted(VIRTUAL_ONLY[command] & opts.keys()):
+        for key in sorted(VIRTUAL_ONLY[command] & given):
             raise UserError(f"{key} only applies to port=virtual (a simulated Khepera); drop "
                             "it for a real robot")
-    baud = integer(opts, "baud", 38400, 1, 10**7)
+    baud = int(v["baud"])
     if baud not in SUPPORTED_BAUDS:
         raise UserError(f"baud={baud} is not a Khepera baud rate; use one of "
                         f"{', '.join(map(str, SUPPORTED_BAUDS))}")
-    duration = finite(opts, "duration", 60.0 if command == "run" else 30.0, 0.0,
-                      MAX_DURATION_S, lo_open=True)
-    timeout = finite(opts, "timeout", 0.3, 0.0, 10.0, lo_open=True)
-    time_scale = finite(opts, "time_scale", 1.0, 0.0, 10.0, lo_open=True)
-    seed = integer(opts, "seed", 0, 0, 2**31 - 1)
-    fmt = choice(opts, "format", "text", ("text", "json"))
-    progress = choice(opts, "progress", "auto", ("auto", "true", "false"))
-    min_ratio = finite(opts, "min_ratio", 0.9, 0.0, 10.0)
+    duration = float(v["duration"] if v["duration"] is not None
+                     else 60.0 if command == "run" else 30.0)
     out = None
-    if opts.get("out"):
-        out = Path(opts["out"])
+    if v["out"]:
+        out = Path(v["out"])
         if out.suffix != ".rrd":
             raise UserError(f"out={out} must end in .rrd (a Rerun recording)")
         if out.is_dir() or not out.parent.is_dir():
@@ -243,20 +260,22 @@ def parse_options(command: str, opts: dict[str, str]) -> Options:
                             "not a folder; create the folder first")
         if not os.access(out.parent, os.W_OK):
             raise UserError(f"out={out}: the folder {out.parent} is not writable")
-    genome = _load_genome(opts)
-    spec = _spec_for(genome, opts)
+    genome = _load_genome(v["genome"])
+    spec = _spec_for(genome, v["task"])
     period = spec.robot.control_period
     if duration < period - 1e-9:
         raise UserError(f"duration={duration:g} s is shorter than one control period "
                         f"({period:g} s); give e.g. duration=30")
-    max_speed = finite(opts, "max_speed", spec.robot.max_speed, 0.0, MAX_SPEED, lo_open=True)
+    max_speed = float(spec.robot.max_speed if v["max_speed"] is None else v["max_speed"])
     check_link(period, baud, spec.uses_light, read_odometry=True)  # run_loop checks it too
     check_outputs(genome, spec)
-    show = {"true": True, "false": False}.get(progress)
+    show = {"true": True, "false": False}.get(v["progress"])
     if show is None:
         show = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    return Options(command, genome, spec, port, baud, duration, max_speed, timeout, seed,
-                   time_scale, out, fmt, show, min_ratio, twin_day(opts))
+    twin = twin_day({k: v[k] for k in ("robot", "day") if k in given})
+    return Options(command, genome, spec, port, baud, duration, max_speed, float(v["timeout"]),
+                   int(v["seed"]), float(v["time_scale"]), out, v["format"], show,
+                   float(v["min_ratio"]), twin)
 
 
 # -- driving -----------------------------------------------------------------------------------
@@ -380,10 +399,9 @@ def _json_safe(x: Any) -> Any:
     return x
 
 
-def cmd_run(opts: dict[str, str], session: Session | None = None) -> dict[str, Any]:
+def cmd_run(o: Options, session: Session | None = None) -> dict[str, Any]:
     """Drive the robot; the summary of the run (steps, fitness from its readings, overruns)."""
     session = Session() if session is None else session
-    o = parse_options("run", opts)
     progress = Progress(session, "transfer run", o.duration, o.steps, o.progress)
     with _open_robot(o, session) as (robot, _):
         session.phase, session.duration_s, session.steps = "driving", o.duration, o.steps
@@ -409,10 +427,13 @@ def verdict(report: dict[str, Any], min_ratio: float) -> tuple[bool, str]:
                 f"{'>=' if ok else '<'} {min_ratio:g}, path divergence {div:.0f} mm)")
 
 
-def cmd_check(opts: dict[str, str], session: Session | None = None) -> dict[str, Any]:
+def cmd_check(o: Options | Mapping[str, Any], session: Session | None = None
+              ) -> dict[str, Any]:
     """Run the genome in simulation, then on the robot, from matching starts; the gap report."""
     session = Session() if session is None else session
-    o = parse_options("check", opts)
+    if not isinstance(o, Options):  # key=value text, as on the command line
+        o = parse_options("check", {k: KEY_BY_NAME[k].parse(v) if isinstance(v, str) else v
+                                    for k, v in o.items()})
     spec, genome, seed, duration, steps = o.spec, o.genome, o.seed, o.duration, o.steps
     sim_spec = dataclasses.replace(spec, steps=steps)
     session.phase = "simulating"
@@ -504,19 +525,19 @@ def check_text(r: dict[str, Any]) -> str:
 
 def help_text(command: str | None) -> str:
     if command is None:
-        keys = HELP
+        keys = list(KEY_LIST)
         usage = "python -m ens3_mj.transfer {run,check} key=value ...  (run --help, check --help)"
         about = __doc__ + "\nkeys marked 'check only' or 'port=virtual only' are refused elsewhere."
     elif command == "run":
-        keys = {k: v for k, v in HELP.items() if k not in ONLY_CHECK}
-        keys["duration"] = ("60", HELP["duration"][1])
+        keys = [dataclasses.replace(k, shown="60") if k.name == "duration" else k
+                for k in KEY_LIST if k.name not in ONLY_CHECK]
         usage = "python -m ens3_mj.transfer run genome=PATH port=DEVICE [key=value ...]"
         about = ("Drive a Khepera (or port=virtual) with an evolved genome for `duration` s and "
                  "print a summary\n(format=json for scripts). The robot is sent D,0,0 on every "
                  "way out.")
     else:
-        keys = dict(HELP)
-        keys["duration"] = ("30", HELP["duration"][1])
+        keys = [dataclasses.replace(k, shown="30") if k.name == "duration" else k
+                for k in KEY_LIST]
         usage = "python -m ens3_mj.transfer check genome=PATH port=DEVICE [key=value ...]"
         about = ("Run the genome in simulation, then on the robot from the same start, and "
                  "print the gap:\nfitness ratio robot/sim, path divergence, saturated sensors, "
@@ -536,13 +557,15 @@ def main(argv: list[str], session: Session | None = None) -> int:
     if wants_help(rest):
         say(help_text(command))
         return EXIT_OK
-    opts = parse_kv(rest, KEYS, "e.g. genome=best.json task=light port=/dev/ttyUSB0")
-    json_out = opts.get("format") == "json"
+    args = parse_keys(rest, KEY_LIST,
+                      hint="e.g. genome=best.json task=light port=/dev/ttyUSB0")
+    o = parse_options(command, args.values, args.given)
+    json_out = o.format == "json"
     if command == "run":
-        summary = cmd_run(opts, session)
+        summary = cmd_run(o, session)
         say(json.dumps(_json_safe(summary)) if json_out else run_text(summary))
         return EXIT_OK
-    report = cmd_check(opts, session)
+    report = cmd_check(o, session)
     say(json.dumps(_json_safe(report), indent=2) if json_out else check_text(report))
     return EXIT_OK if report["verdict"]["transfers"] else EXIT_NO_TRANSFER
 

@@ -11,15 +11,15 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
 
+from ..cli import Key, key_table
 from ..errors import UserError
 from .protocol import (
     KheperaCommandError,
@@ -208,13 +208,9 @@ def run_command(main: Callable[[list[str], Session], int], argv: list[str],
 
 # -- keys and --help ---------------------------------------------------------------------------
 
-def render_help(usage: str, about: str, keys: dict[str, tuple[str, str]],
-                exit_codes: bool = True) -> str:
+def render_help(usage: str, about: str, keys: Sequence[Key], exit_codes: bool = True) -> str:
     """A help page: usage, what it does, every key with its default and one line, exit codes."""
-    width = max(len(k) for k in keys) + 1
-    lines = [f"usage: {usage}", "", about.strip(), "", "keys (key=value; default in brackets):"]
-    for key, (default, text) in keys.items():
-        lines.append(f"  {key + '=':<{width + 1}} {text} [{default}]")
+    lines = [f"usage: {usage}", "", about.strip(), "", key_table(keys)]
     if exit_codes:
         lines += ["", "exit codes:"]
         lines += [f"  {code:>3}  {text}" for code, text in EXIT_CODES]
@@ -223,45 +219,3 @@ def render_help(usage: str, about: str, keys: dict[str, tuple[str, str]],
 
 def wants_help(argv: list[str]) -> bool:
     return any(a in ("-h", "--help", "help") for a in argv)
-
-
-def finite(opts: dict[str, str], key: str, default: float, lo: float | None = None,
-           hi: float | None = None, lo_open: bool = False) -> float:
-    """A finite float option within [lo, hi] (or (lo, hi] with `lo_open`); else a UserError."""
-    raw = opts.get(key)
-    if raw is None:
-        return default
-    try:
-        v = float(raw)
-    except ValueError:
-        raise UserError(f"{key}={raw!r} is not a number; give e.g. {key}={default:g}") from None
-    bad = not math.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)) or (
-        hi is not None and v > hi)
-    if bad:
-        low = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
-        high = "" if hi is None else f"<= {hi:g}"
-        rng = " and ".join(x for x in (low, high) if x) or "finite"
-        raise UserError(f"{key}={raw} is out of range: it must be a finite number {rng}; give "
-                        f"e.g. {key}={default:g}")
-    return v
-
-
-def integer(opts: dict[str, str], key: str, default: int, lo: int, hi: int) -> int:
-    """An integer option within [lo, hi]; else a UserError."""
-    raw = opts.get(key)
-    if raw is None:
-        return default
-    try:
-        v = int(raw)
-    except ValueError:
-        raise UserError(f"{key}={raw!r} is not an integer; give e.g. {key}={default}") from None
-    if not lo <= v <= hi:
-        raise UserError(f"{key}={raw} is out of range {lo}..{hi}; give e.g. {key}={default}")
-    return v
-
-
-def choice(opts: dict[str, str], key: str, default: str, allowed: tuple[str, ...]) -> str:
-    v = opts.get(key, default)
-    if v not in allowed:
-        raise UserError(f"{key}={v!r} is not one of {', '.join(allowed)}")
-    return v

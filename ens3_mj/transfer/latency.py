@@ -20,13 +20,20 @@ import time
 
 import numpy as np
 
+from ..cli import Key, emit, key_table, parse_keys, wants_help
 from ..errors import run_cli
 from .loop import run_loop
 from .protocol import KheperaClient
 from .serial_robot import SerialRobot
-from .virtual import number, parse_kv, virtual_khepera
+from .virtual import virtual_khepera
 
-KEYS = {"task", "baud", "trials", "steps", "seed"}
+KEYS = (
+    Key("task", default="light", help="task whose virtual Khepera answers"),
+    Key("baud", int, 38400, "baud rate of the serial line", lo=1, hi=10**7),
+    Key("trials", int, 16, "trials, each at a random phase against the robot's clock", lo=1),
+    Key("steps", int, 25, "control steps per trial (the first and last are left out)", lo=3),
+    Key("seed", int, 0, "seed of the virtual Khepera and of the phases", lo=0, hi=2**31 - 1),
+)
 
 
 def reading_age(task: str = "light", baud: int = 38400, trials: int = 16, steps: int = 25,
@@ -67,13 +74,11 @@ def reading_age(task: str = "light", baud: int = 38400, trials: int = 16, steps:
 
 
 def main(argv: list[str]) -> int:
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    if wants_help(argv):
+        emit(__doc__.rstrip() + "\n\n" + key_table(KEYS))
         return 0
-    opts = parse_kv(argv, KEYS, "e.g. baud=38400 trials=16")
-    ages = reading_age(opts.get("task", "light"), int(number(opts, "baud", 38400, int)),
-                       int(number(opts, "trials", 16, int)), int(number(opts, "steps", 25, int)),
-                       int(number(opts, "seed", 0, int)))
+    a = parse_keys(argv, KEYS, hint="e.g. baud=38400 trials=16")
+    ages = reading_age(a.task, a.baud, a.trials, a.steps, a.seed)
     n = sum(ages.values())
     print("age_control_periods,steps")
     for age, count in ages.items():

@@ -24,43 +24,43 @@ import sys
 import threading
 from collections.abc import Iterator
 
+from ..cli import Key, help_table, parse_keys
 from ..config import load_spec
 from ..errors import UserError, run_cli
 from .emulator import Faults, KheperaEmulator
 from .sim_robot import SimRobot
 
-KEYS = {"task", "seed", "baud", "time_scale", "drop", "garble", "stall_after", "stall_seconds",
-        "noise", "duration", "robot", "day"}
 DEFAULT_TWIN_DAY = 3
+# every key, declared once: parsing, the one-line errors and --help
+KEY_LIST: tuple[Key, ...] = (
+    Key("task", default="light", help="task whose arena, sensors and noise are simulated "
+        "(tasks/NAME.yaml)"),
+    Key("seed", int, 0, "start pose and noise draws, as in `transfer check seed=` "
+        "(0..2**31-1)", lo=0, hi=2**31 - 1),
+    Key("baud", int, 38400, "baud rate whose wire time each reply is delayed by", lo=1,
+        hi=10**7),
+    Key("time_scale", float, 1.0, "simulated seconds per real second (0 < s <= 10)", lo=0.0,
+        hi=10.0, lo_open=True),
+    Key("drop", float, 0.0, "probability that a reply is lost (0..1)", lo=0.0, hi=1.0),
+    Key("garble", float, 0.0, "probability that a reply is corrupted detectably (0..1)",
+        lo=0.0, hi=1.0),
+    Key("stall_after", int, None, "go silent after this many command lines (once)", lo=0,
+        hi=2**31 - 1, shown="never", example="100"),
+    Key("stall_seconds", float, 1.0, "how long the stall lasts, seconds (0..3600)", lo=0.0,
+        hi=3600.0),
+    Key("noise", default="true", help="sensor noise as in evolution: true or false",
+        choices=("true", "false")),
+    Key("duration", float, 0.0, "seconds to serve, then exit; 0 = until Ctrl-C or SIGTERM "
+        "(0..3600)", lo=0.0, hi=3600.0),
+    Key("robot", default="model", help="model (IR sensors of the task's robot.ir_model) or "
+        "measured (a twin of the measured Khepera II: its own per-sensor curves)",
+        choices=("model", "measured")),
+    Key("day", int, DEFAULT_TWIN_DAY, "robot=measured only: the calibration day the twin "
+        "reads (3, 30, 31)"),
+)
 # key -> (default, one line) for --help; a test checks that every key has one
-HELP: dict[str, tuple[str, str]] = {
-    "task": ("light", "task whose arena, sensors and noise are simulated (tasks/NAME.yaml)"),
-    "seed": ("0", "start pose and noise draws, as in `transfer check seed=` (0..2**31-1)"),
-    "baud": ("38400", "baud rate whose wire time each reply is delayed by"),
-    "time_scale": ("1", "simulated seconds per real second (0 < s <= 10)"),
-    "drop": ("0", "probability that a reply is lost (0..1)"),
-    "garble": ("0", "probability that a reply is corrupted detectably (0..1)"),
-    "stall_after": ("never", "go silent after this many command lines (once)"),
-    "stall_seconds": ("1", "how long the stall lasts, seconds (0..3600)"),
-    "noise": ("true", "sensor noise as in evolution: true or false"),
-    "duration": ("0", "seconds to serve, then exit; 0 = until Ctrl-C or SIGTERM (0..3600)"),
-    "robot": ("model", "model (IR sensors of the task's robot.ir_model) or measured (a twin of the "
-                       "measured Khepera II: its own per-sensor curves)"),
-    "day": ("3", "robot=measured only: the calibration day the twin reads (3, 30, 31)"),
-}
-
-
-def parse_kv(argv: list[str], keys: set[str], usage: str) -> dict[str, str]:
-    """key=value arguments; an unknown key or a bare word is a one-line error."""
-    out: dict[str, str] = {}
-    for a in argv:
-        if "=" not in a:
-            raise UserError(f"argument {a!r} is not key=value; {usage}")
-        k, v = a.split("=", 1)
-        if k not in keys:
-            raise UserError(f"unknown key {k!r}; known keys: {', '.join(sorted(keys))}")
-        out[k] = v
-    return out
+HELP: dict[str, tuple[str, str]] = help_table(KEY_LIST)
+KEYS = set(HELP)
 
 
 def number(opts: dict[str, str], key: str, default: float, kind=float) -> float:
@@ -108,31 +108,25 @@ def virtual_khepera(task: str, seed: int = 0, baud: int = 38400, time_scale: flo
 
 
 def main(argv: list[str]) -> int:
-    from .cli import choice, finite, integer, render_help, say, wants_help
+    from .cli import render_help, say, wants_help
 
     if wants_help(argv):
         say(render_help("python -m ens3_mj.transfer.virtual [key=value ...]",
-                        __doc__, HELP, exit_codes=False))
+                        __doc__, KEY_LIST, exit_codes=False))
         return 0
-    opts = parse_kv(argv, KEYS, "e.g. task=light baud=38400")
-    faults = Faults(drop_prob=finite(opts, "drop", 0.0, 0.0, 1.0),
-                    garble_prob=finite(opts, "garble", 0.0, 0.0, 1.0),
-                    stall_after=integer(opts, "stall_after", 0, 0, 2**31 - 1)
-                    if "stall_after" in opts else None,
-                    stall_seconds=finite(opts, "stall_seconds", 1.0, 0.0, 3600.0))
-    duration = finite(opts, "duration", 0.0, 0.0, 3600.0)
-    noise = choice(opts, "noise", "true", ("true", "false")) == "true"
-    with virtual_khepera(opts.get("task", "light"), integer(opts, "seed", 0, 0, 2**31 - 1),
-                         integer(opts, "baud", 38400, 1, 10**7),
-                         finite(opts, "time_scale", 1.0, 0.0, 10.0, lo_open=True), faults,
-                         noise, twin_day(opts)) as (path, _, _):
+    a = parse_keys(argv, KEY_LIST, hint="e.g. task=light baud=38400")
+    faults = Faults(drop_prob=a.drop, garble_prob=a.garble, stall_after=a.stall_after,
+                    stall_seconds=a.stall_seconds)
+    twin = twin_day({k: a[k] for k in ("robot", "day") if k in a.given})
+    with virtual_khepera(a.task, a.seed, a.baud, a.time_scale, faults, a.noise == "true",
+                         twin) as (path, _, _):
         say(path)
-        print(f"virtual Khepera ({opts.get('task', 'light')}) on {path}; Ctrl-C to stop",
+        print(f"virtual Khepera ({a.task}) on {path}; Ctrl-C to stop",
               file=sys.stderr, flush=True)
         done = threading.Event()
         signal.signal(signal.SIGTERM, lambda *_: done.set())
         try:
-            done.wait(duration if duration > 0 else None)
+            done.wait(a.duration if a.duration > 0 else None)
         except KeyboardInterrupt:
             pass
     return 0
