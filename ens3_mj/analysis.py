@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -44,6 +44,9 @@ from .episode import Episode
 from .evaluator import Rollout, RolloutResult, compile_model, network_inputs
 from .rundir import RunDir
 from .sensors import scale_light
+
+if TYPE_CHECKING:
+    from .transfer.check import CheckResult
 
 #: Rim speed of one Khepera speed unit (1 pulse of 1/12 mm per 10 ms), m/s.
 SPEED_UNIT = 0.001 / 12 / 0.010
@@ -496,8 +499,8 @@ def element_history(run: str | Path, max_length: int = 3) -> dict[str, Any]:
 @dataclass
 class Transfer:
     ratios: list[float]  # robot / simulated fitness per start (NaN where the sim scored 0)
-    reports: list[dict[str, Any]]
-    twin: str  # which robot model the virtual Khepera ran ("default" or e.g. "measured")
+    reports: list[CheckResult]
+    twin: str  # which robot model the virtual Khepera ran (e.g. "measured")
 
     @property
     def median(self) -> float:
@@ -518,15 +521,11 @@ def transfer_starts(genome_file: str | Path, task: str, seeds: Sequence[int],
                     ) -> Transfer:
     """`transfer check` of one genome on the virtual Khepera from every seed in `seeds` (each
     a matching start in simulation and on the robot): the spread of the fitness ratio, not a
-    single draw. The twin robot model `twin` is used where the check offers one (its `robot=`
-    option); otherwise the virtual Khepera's default."""
-    from .transfer import __main__ as transfer
+    single draw. The virtual Khepera answers as robot model `twin` (the check's `robot=`:
+    "measured" is the twin of the measured Khepera II, "model" the task's IR model)."""
+    from .transfer.check import check
 
-    opts = {"genome": str(genome_file), "task": task, "port": "virtual",
-            "duration": str(duration), "baud": str(baud)}
-    used = "default"
-    if "robot" in getattr(transfer, "KEYS", ()):
-        opts["robot"], used = twin, twin
-    reports = [transfer.cmd_check({**opts, "seed": str(int(s))}) for s in seeds]
-    ratios = [float(r["fitness_ratio"]) for r in reports]
-    return Transfer(ratios, reports, used)
+    reports = [check(genome_file, task, port="virtual", seed=int(s), duration=duration,
+                     baud=baud, robot=twin) for s in seeds]
+    ratios = [float(r.fitness_ratio) for r in reports]
+    return Transfer(ratios, reports, twin)

@@ -185,11 +185,11 @@ def claim_metrics(run: Path, task: str, a: Args) -> dict[str, Any]:
                                                            for x in app]))})
     out["transfer_ratio"] = math.nan
     if a.transfer > 0 and task in ("obstacle", "light"):
-        from .transfer.__main__ import cmd_check
+        from .transfer.check import check
 
-        rep = cmd_check({"genome": str(rd.best_file), "task": task, "port": "virtual",
-                         "seed": "7", "duration": str(a.transfer), "baud": "38400"})
-        out["transfer_ratio"] = float(rep["fitness_ratio"])
+        rep = check(rd.best_file, task, port="virtual", seed=7, duration=a.transfer,
+                    baud=38400)
+        out["transfer_ratio"] = float(rep.fitness_ratio)
     return out
 
 

@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -106,17 +107,38 @@ def history_row(r: GenerationResult) -> dict[str, Any]:
 # -- the run ---------------------------------------------------------------------------------
 
 def main(argv: list[str]) -> int:
+    task, resume, overrides, help_ = parse_args(argv)
+    if help_:
+        return print_help(task or "light")
     lock = RunLock(None)
     try:
-        return _main(argv, lock)
+        return _main(task, resume, overrides, argv, lock)[0]
     finally:
         lock.release()  # the kernel would at exit; main() may run in a longer-lived process
 
 
-def _main(argv: list[str], lock: RunLock) -> int:
-    task, resume, overrides, help_ = parse_args(argv)
-    if help_:
-        return print_help(task or "light")
+def run(task: str | None = None, overrides: Sequence[str] = (), *,
+        resume: str | Path | None = None) -> RunDir:
+    """One evolution in this process, exactly as `python -m ens3_mj.evolve` runs it (the same
+    run folder, history and checkpoints): a new run of `task` with the Hydra `overrides`
+    (`log=none` as on the command line), or the run in the folder `resume` (overrides then
+    limited to generations, workers, evaluator, ray_address, log). Returns the run folder; a
+    run that stopped before its last generation (Ctrl-C) is a UserError saying how to go on."""
+    argv = [f"resume={resume}"] if resume is not None else [f"task={task}"] if task else []
+    argv += list(overrides)
+    task, resume_, rest, _ = parse_args(argv)
+    lock = RunLock(None)
+    try:
+        code, rd = _main(task, resume_, rest, argv, lock)
+    finally:
+        lock.release()
+    if code != 0:
+        raise UserError(f"evolution of {rd.path} stopped (exit {code}); rerun to resume it")
+    return rd
+
+
+def _main(task: str | None, resume: str | None, overrides: list[str], argv: list[str],
+          lock: RunLock) -> tuple[int, RunDir]:
     if resume is not None:
         claim = False
         run = RunDir(Path(resume))
@@ -170,7 +192,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
         if algo.generation >= int(cfg["generations"]):  # nothing to run: write nothing either
             emit(f"{run.path} has finished its {algo.generation} generations; nothing to "
                  f"resume (add generations=N with N > {algo.generation} to go on)")
-            return 0
+            return 0, run
     typed = [a for a in argv if not a.startswith(("task=", "resume="))]
     emit(runinfo.headline(cfg, run.path, typed, algo.generation if ck else None,
                           int(cfg["workers"]) or runinfo.cores()))
@@ -183,7 +205,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
     _writing(run, "config.yaml", run.create, cfg)
     if ck is not None or not claim:
-        return evolve(cfg, spec, algo, run, history, timing, best)
+        return evolve(cfg, spec, algo, run, history, timing, best), run
     try:
         code = evolve(cfg, spec, algo, run, history, timing, best)
     except BaseException:
@@ -191,7 +213,7 @@ def _main(argv: list[str], lock: RunLock) -> int:
         raise
     if code != 0:
         _abandon(run)
-    return code
+    return code, run
 
 
 def _abandon(run: RunDir) -> None:

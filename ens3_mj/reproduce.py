@@ -76,7 +76,7 @@ class Settings:
 
 def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     """The finished run directory of `task` and `seed` (evolving or resuming it if needed)."""
-    from .evolve import main as evolve
+    from .evolve import run as evolve
 
     out = run_dir(s, task, seed)
     gens = s.scale[task]["generations"]
@@ -84,15 +84,13 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     if rd.history_file.is_file() and len(rd.history_rows()) >= gens:
         return out, run_wall_seconds(out)
     if rd.checkpoint.is_file():
-        code = evolve([f"resume={out}", f"workers={s.workers}"])
+        evolve(resume=out, overrides=[f"workers={s.workers}"])
     else:
         extra = [f"{k}={v}" for k, v in s.scale[task].items()]
         if s.evolve_steps:
             extra.append(f"steps={s.evolve_steps}")
-        code = evolve([f"task={task}", f"seed={seed}", f"out={out}", f"workers={s.workers}",
-                       "log.replay_every=10", *extra])
-    if code != 0:
-        raise UserError(f"evolution of {task} seed {seed} stopped (exit {code}); rerun to resume")
+        evolve(task, [f"seed={seed}", f"out={out}", f"workers={s.workers}",
+                      "log.replay_every=10", *extra])
     return out, run_wall_seconds(out)
 
 
@@ -387,15 +385,15 @@ def claim_7(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
             rep = t.reports
             rows.append({"run": run.name, "starts": n, "ratio_median": t.median,
                          "ratio_p10": lo, "ratio_p90": hi,
-                         "sim_fitness_median": median([r["sim"]["fitness"] for r in rep]),
-                         "robot_fitness_median": median([r["robot"]["fitness"] for r in rep]),
-                         "sim_saturated_starts": sum(r["sim"]["saturated_front_steps"] > 0
+                         "sim_fitness_median": median([r.sim.fitness for r in rep]),
+                         "robot_fitness_median": median([r.robot.fitness for r in rep]),
+                         "sim_saturated_starts": sum(r.sim.saturated_front_steps > 0
                                                      for r in rep),
-                         "robot_saturated_starts": sum(r["robot"]["saturated_front_steps"] > 0
+                         "robot_saturated_starts": sum(r.robot.saturated_front_steps > 0
                                                        for r in rep),
                          "path_divergence_median_m": median(
-                             [r["path_divergence_m"]["mean"] for r in rep]),
-                         "overruns": sum(r["robot"]["overruns"] for r in rep)})
+                             [r.path_divergence_mean_m for r in rep]),
+                         "overruns": sum(r.robot.overruns for r in rep)})
     passed = all(median([r["ratio_median"] for r in rows if r["run"].startswith(t)]) >= 0.9
                  for t in ("light", "obstacle"))
     return {"rows": rows, "passed": passed,

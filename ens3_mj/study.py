@@ -202,8 +202,8 @@ def finished(run: Path, generations: int) -> bool:
 
 
 def ensure(plan: Plan, s: Settings) -> Path:
-    """The finished run folder of `plan`: reused, resumed, or evolved through evolve.main."""
-    from .evolve import main as evolve
+    """The finished run folder of `plan`: reused, resumed, or evolved through evolve.run."""
+    from .evolve import run as evolve
 
     run = plan.out
     rd = RunDir(run)
@@ -220,12 +220,9 @@ def ensure(plan: Plan, s: Settings) -> Path:
     if s.ray_address:
         execution.append(f"ray_address={s.ray_address}")
     if rd.checkpoint.is_file():
-        code = evolve([f"resume={run}", *execution])
+        evolve(resume=run, overrides=execution)
     else:
-        code = evolve([f"task={plan.task}", *plan.overrides, f"out={run}", "log=none",
-                       *execution])
-    if code != 0:
-        raise UserError(f"evolution of {run} stopped (exit {code}); rerun to resume it")
+        evolve(plan.task, [*plan.overrides, f"out={run}", "log=none", *execution])
     return run
 
 

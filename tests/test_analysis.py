@@ -278,7 +278,7 @@ def test_circling_optimum_and_driving_direction():
 def test_transfer_from_many_starts_gives_a_spread():
     t = transfer_starts(REFERENCES / "braitenberg_explorer.json", "obstacle", range(10),
                         duration=1.0)
-    assert len(t.ratios) == 10 and len({r["seed"] for r in t.reports}) == 10
+    assert len(t.ratios) == 10 and len({r.seed for r in t.reports}) == 10
     assert all(np.isfinite(t.ratios))
     lo, hi = t.spread
     assert lo <= t.median <= hi

@@ -1,4 +1,4 @@
-"""The factor study end to end at a tiny scale: real evolution through evolve.main, real
+"""The factor study end to end at a tiny scale: real evolution through evolve.run, real
 measurements, STUDY.md whose numbers are those in the run folders, reuse on a rerun."""
 
 from __future__ import annotations

@@ -291,3 +291,17 @@ def test_progress_is_on_by_default_when_stderr_is_a_terminal(files):
     assert "transfer check: simulation, 1 s (25 steps) from seed 0" in text, text
     assert "transfer check: simulation done" in text
     assert r.returncode in (0, 1) and "verdict: " in r.stdout
+
+
+def test_the_library_check_is_typed_and_checks_values_as_the_command_does(files):
+    from ens3_mj.transfer.check import CheckResult, check
+
+    for kwargs, message in (({"duration": 0}, "duration=0 is out of range"),
+                            ({"seed": -1}, "seed=-1 is out of range"),
+                            ({"baud": 1234}, "not a Khepera baud rate"),
+                            ({"robot": "real"}, "robot='real' is not one of model, measured")):
+        with pytest.raises(UserError, match=message):
+            check(files["good"], "light", port="virtual", **kwargs)
+    r = check(Genome.load(files["good"]), "light", port="virtual", seed=2, duration=0.4)
+    assert isinstance(r, CheckResult) and r.steps == r.robot.steps == 10 and r.seed == 2
+    assert r.virtual_collisions is not None and r.to_dict()["verdict"]["text"] == r.verdict

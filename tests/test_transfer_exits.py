@@ -239,14 +239,15 @@ def test_nan_output_while_driving_stops_the_robot_and_maps_to_exit_6():
 
 def test_a_bug_while_driving_still_stops_the_robot_exit_70(genome_file, monkeypatch, capsys):
     from ens3_mj.transfer import __main__ as transfer
+    from ens3_mj.transfer import check
 
-    class Buggy(transfer.GenomeController):
+    class Buggy(check.GenomeController):
         def __call__(self, proximity: np.ndarray, light: np.ndarray) -> tuple[int, int]:
             if len(self.motors) == 5:
                 raise ZeroDivisionError("division by zero")
             return super().__call__(proximity, light)
 
-    monkeypatch.setattr(transfer, "GenomeController", Buggy)
+    monkeypatch.setattr(check, "GenomeController", Buggy)  # what drive() builds
     robot = StaticRobot()
     with KheperaEmulator(robot, baud=38400) as emu:
         code = cli.run_command(transfer.main, ["run", f"genome={genome_file}", "task=light",

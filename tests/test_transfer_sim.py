@@ -13,7 +13,7 @@ import pytest
 
 from ens3_mj.config import load_spec
 from ens3_mj.evolve import main as evolve
-from ens3_mj.transfer.__main__ import cmd_check, dead_reckoning
+from ens3_mj.transfer.check import check, dead_reckoning
 from ens3_mj.transfer.protocol import KheperaClient
 from ens3_mj.transfer.virtual import virtual_khepera
 
@@ -66,8 +66,8 @@ def test_sigint_during_run_leaves_robot_stopped(light_run):
 
 
 def test_evolved_light_seeker_keeps_90_percent_on_virtual_khepera(light_run):
-    report = cmd_check({"genome": str(light_run / "best.json"), "task": "light",
-                        "port": "virtual", "seed": "4", "duration": "8", "baud": "38400"})
+    report = check(light_run / "best.json", "light", port="virtual", seed=4, duration=8,
+                   baud=38400).to_dict()
     assert report["robot"]["steps"] == report["steps"] == 200
     assert report["robot"]["overruns"] < report["steps"] // 4  # a busy CI machine overruns some
     assert report["fitness_ratio"] >= 0.9, report

@@ -25,7 +25,7 @@ import threading
 from collections.abc import Iterator
 
 from ..cli import Key, help_table, parse_keys
-from ..config import load_spec
+from ..config import TaskSpec, load_spec
 from ..errors import UserError, run_cli
 from .emulator import Faults, KheperaEmulator
 from .sim_robot import SimRobot
@@ -90,13 +90,15 @@ def twin_day(opts: dict[str, str]) -> int | None:
 
 
 @contextlib.contextmanager
-def virtual_khepera(task: str, seed: int = 0, baud: int = 38400, time_scale: float = 1.0,
+def virtual_khepera(task: str | TaskSpec, seed: int = 0, baud: int = 38400, time_scale: float = 1.0,
                     faults: Faults | None = None, noise: bool = True,
                     twin_day: int | None = None) -> Iterator[
                         tuple[str, SimRobot, KheperaEmulator]]:
     """A running virtual Khepera: (pty path, the simulated robot, the protocol emulator);
-    `twin_day` makes it the twin of the measured robot on that day."""
-    robot = SimRobot(load_spec(task), seed=seed, noise=noise, twin_day=twin_day)
+    `task` is a task name or its TaskSpec; `twin_day` makes it the twin of the measured robot
+    on that day."""
+    spec = task if isinstance(task, TaskSpec) else load_spec(task)
+    robot = SimRobot(spec, seed=seed, noise=noise, twin_day=twin_day)
     emulator = KheperaEmulator(robot, baud=baud, faults=faults, seed=seed)
     path = emulator.start()
     robot.start(time_scale=time_scale)
