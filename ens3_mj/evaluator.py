@@ -9,6 +9,7 @@ from .evaluation import (
     DIE_ENV,
     RAY_CONNECT_TIMEOUT,
     RAY_INIT_TIMEOUT,
+    EvalResult,
     Evaluator,
     LocalEvaluator,
     Lockstep,
@@ -28,7 +29,8 @@ from .evaluation import (
 )
 
 __all__ = [
-    "DEFAULT_SLOTS", "DIE_ENV", "RAY_CONNECT_TIMEOUT", "RAY_INIT_TIMEOUT", "Evaluator",
+    "DEFAULT_SLOTS", "DIE_ENV", "RAY_CONNECT_TIMEOUT", "RAY_INIT_TIMEOUT", "EvalResult",
+    "Evaluator",
     "LocalEvaluator", "Lockstep", "PoolEvaluator", "RayEvaluator", "Rollout", "RolloutResult",
     "SafeGrid", "WorkersDied", "check_ray_address", "compile_model", "default_workers",
     "make_evaluator", "network_inputs", "spec_to_config", "worst_fitness",

@@ -269,8 +269,7 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history
         while algo.generation < generations:
             t0 = time.perf_counter()
             seed, genomes = algo.ask()
-            fitness = evaluator.evaluate(genomes, seed)
-            result = algo.tell(fitness)
+            result = algo.tell(evaluator.evaluate(genomes, seed))  # EvalResult per genome
             wall = time.perf_counter() - t0
             row = history_row(result)
             history.append(row)

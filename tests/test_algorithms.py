@@ -86,7 +86,8 @@ def test_each_algorithm_improves(algorithm):
     assert algo.generation == 10
 
     def score(population: list[Genome]) -> float:
-        return float(np.mean([ev.evaluate(population, s) for s in (101, 102, 103, 104)]))
+        return float(np.mean([r.fitness for s in (101, 102, 103, 104)
+                              for r in ev.evaluate(population, s)]))
 
     f_first, f_last = score(first), score(last)
     assert f_last > f_first + 10, (f_first, f_last)
@@ -233,7 +234,7 @@ def test_neat_and_cmaes_genomes_fast_equals_composer(task, overrides, seed):
     for genome in (from_neat, from_cma):
         fast = rollout.run(genome, seed).fitness
         assert fast == _composer_fitness(task, overrides, genome, seed)
-        assert fast == LocalEvaluator(spec).evaluate([genome], seed)[0]
+        assert fast == LocalEvaluator(spec).evaluate([genome], seed)[0].fitness
 
 
 def test_neat_network_semantics_match_ours():

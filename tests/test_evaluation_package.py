@@ -51,3 +51,31 @@ def test_engine_takes_collision_flags_from_episode():
     obstacles = [n for n in named if "obstacle" in n]
     assert obstacles and all(named[n] for n in obstacles)
     assert sum(flags) == len(walls) + len(obstacles)  # nothing else counts as a collision
+
+
+def test_evaluate_returns_typed_results_the_algorithm_loop_uses():
+    """evaluate() gives one EvalResult per genome (the rollout's task fitness, steps and
+    collision); tell() takes them and selects exactly as from the bare numbers."""
+    from ens3_mj.config import compose, to_dict
+    from ens3_mj.ens3.algorithm import ENS3
+    from ens3_mj.evaluation import EvalResult
+    from ens3_mj.evolve import OUTPUTS, ens3_config
+
+    cfg = to_dict(compose("obstacle", ["population=8", "steps=120", "seed=3"]))
+    spec = load_spec("obstacle", ["steps=120"])
+    ev = LocalEvaluator(spec)
+    typed = ENS3(ens3_config(cfg), spec.input_labels, OUTPUTS, seed=3)
+    plain = ENS3(ens3_config(cfg), spec.input_labels, OUTPUTS, seed=3)
+    for _ in range(3):
+        seed, genomes = typed.ask()
+        assert plain.ask()[1] == genomes
+        results = ev.evaluate(genomes, seed)
+        rollouts = ev.run(genomes, seed)
+        assert all(isinstance(r, EvalResult) for r in results)
+        assert [(r.fitness, r.steps, r.collided, r.failed) for r in results] == [
+            (x.fitness, x.steps, x.collided, x.failed) for x in rollouts]
+        a, b = typed.tell(results), plain.tell([r.fitness for r in results])
+        assert a.fitness == b.fitness and a.best_index == b.best_index
+        assert a.steps == [r.steps for r in results] and b.steps == []
+        assert a.collisions == sum(r.collided for r in results)
+    assert typed.state_dict() == plain.state_dict()

@@ -136,7 +136,7 @@ def test_rollout_equals_composer_step_by_step(task, overrides, seed, kind):
     pop = population(spec, 9)
     pop.insert(4, genome)
     batch = LocalEvaluator(spec, slots=6).evaluate(pop, seed)
-    assert batch[4] == ref["fitness"]
+    assert batch[4].fitness == ref["fitness"] and batch[4].collided == ref["collided"]
 
 
 def test_obstacle_collision_ends_episode_like_composer():
@@ -317,7 +317,8 @@ def test_unstable_rollout_scores_worst_fitness_and_run_goes_on(caplog):
     pop = [still, spinner(spec), still]
     with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluator"):
         fit = LocalEvaluator(spec).evaluate(pop, 0)
-    assert fit[1] == worst_fitness(spec) and fit[0] == fit[2] == 0.0
+    assert fit[1].failed and fit[1].steps < spec.steps and not fit[0].failed
+    assert fit[1].fitness == worst_fitness(spec) and fit[0].fitness == fit[2].fitness == 0.0
     assert "numerically unstable" in caplog.text
     res = Rollout(spec).run(spinner(spec), 0)
     assert res.failed and res.steps < spec.steps
@@ -350,7 +351,7 @@ def test_pool_equals_local_and_replaces_a_dead_worker(tmp_path, monkeypatch, cap
                              0)
     finally:
         upool.close()
-    assert fit == [0.0, worst_fitness(unstable)]
+    assert [r.fitness for r in fit] == [0.0, worst_fitness(unstable)]
 
 
 def test_pool_gives_up_when_workers_keep_dying(tmp_path, monkeypatch):

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..ens3.algorithm import SEED_LIMIT, GenerationResult
+from ..ens3.algorithm import SEED_LIMIT, GenerationResult, Scored, task_fitness_of
 from ..ens3.genome import Genome
 from ..errors import UserError
 from ..rundir import RunDir
@@ -36,8 +36,9 @@ class Algorithm(Protocol):
     def ask(self) -> tuple[int, list[Genome]]:
         """(episode seed, genomes to evaluate); asking twice before tell() gives the same."""
 
-    def tell(self, task_fitness: Sequence[float]) -> GenerationResult:
-        """Take one task fitness per asked genome and advance one generation."""
+    def tell(self, task_fitness: Sequence[float] | Sequence[Scored]) -> GenerationResult:
+        """Take one evaluation (EvalResult, or a plain task fitness) per asked genome and
+        advance one generation."""
 
     def state_dict(self) -> dict[str, Any]:
         """The whole state as JSON-serialisable data (never pickle)."""
@@ -121,10 +122,11 @@ def costs_of(cfg: Mapping[str, Any]) -> tuple[float, float]:
     return float(c.get("neuron", 0.0)), float(c.get("synapse", 0.0))
 
 
-def make_result(generation: int, episode_seed: int, task: Sequence[float],
+def make_result(generation: int, episode_seed: int, task: Sequence[float] | Sequence[Scored],
                 genomes: list[Genome], costs: tuple[float, float]) -> GenerationResult:
-    """The GenerationResult of one evaluated population (history row, recording, best)."""
-    task_arr = np.asarray(task, dtype=np.float64)
+    """The GenerationResult of one evaluated population (history row, recording, best), from
+    the evaluator's results (EvalResult) or plain task fitnesses."""
+    task_arr, steps, collided = task_fitness_of(task)
     if task_arr.shape != (len(genomes),):
         raise ValueError(f"tell() needs one fitness per genome ({len(genomes)}), got shape "
                          f"{task_arr.shape}")
@@ -139,7 +141,7 @@ def make_result(generation: int, episode_seed: int, task: Sequence[float],
         fitness=fitness.tolist(), protected=[False] * len(genomes), n_hidden=n_hidden,
         n_synapses=n_syn, best_index=best, best_genome=genomes[best].copy(),
         population_size=len(genomes), next_population_size=len(genomes),
-        offspring=[], variation={})
+        offspring=[], variation={}, steps=steps, collided=collided)
 
 
 # -- exact JSON for library state ------------------------------------------------------------

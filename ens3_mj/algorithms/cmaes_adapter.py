@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from cmaes import CMA
 
-from ..ens3.algorithm import GenerationResult
+from ..ens3.algorithm import GenerationResult, Scored
 from ..ens3.genome import Genome
 from ..errors import UserError
 from .base import (
@@ -130,7 +130,7 @@ class CMAESAlgorithm:
             self._pending = [self.cma.ask() for _ in range(self.popsize)]
         return self.episode_seed(self.generation), [self.genome(x) for x in self._pending]
 
-    def tell(self, task_fitness: Sequence[float]) -> GenerationResult:
+    def tell(self, task_fitness: Sequence[float] | Sequence[Scored]) -> GenerationResult:
         if self._pending is None:
             raise RuntimeError("tell() called without a pending ask(); call ask() first")
         seed, genomes = self.ask()

@@ -39,7 +39,7 @@ import neat
 from neat.reporting import ReporterSet
 from neat.species import Species
 
-from ..ens3.algorithm import GenerationResult
+from ..ens3.algorithm import GenerationResult, Scored
 from ..ens3.genome import Genome
 from ..errors import UserError
 from .base import (
@@ -323,7 +323,7 @@ class NEATAlgorithm:
         genomes = [to_genome(g, self.inputs, self.outputs) for g in self.pop.population.values()]
         return self.episode_seed(self.generation), genomes
 
-    def tell(self, task_fitness: Sequence[float]) -> GenerationResult:
+    def tell(self, task_fitness: Sequence[float] | Sequence[Scored]) -> GenerationResult:
         seed, genomes = self.ask()
         result = make_result(self.generation, seed, task_fitness, genomes, self.costs)
         pop, config = self.pop, self.config

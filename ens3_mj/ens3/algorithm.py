@@ -13,7 +13,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -177,6 +177,14 @@ class GenerationResult:
     next_population_size: int
     offspring: list[int]  # entries each individual contributes to the next population
     variation: dict[str, Any]  # the variation parameters in force this generation
+    # how each episode went, when tell() got evaluator results (EvalResult) rather than numbers
+    steps: list[int] = field(default_factory=list)
+    collided: list[bool] = field(default_factory=list)
+
+    @property
+    def collisions(self) -> int:
+        """Individuals whose episode ended in a collision (0 when tell() got numbers)."""
+        return sum(self.collided)
 
     @property
     def best_fitness(self) -> float:
@@ -197,7 +205,25 @@ class GenerationResult:
         return d
 
 
-Evaluator = Callable[[int, list[Genome]], Sequence[float]]
+class Scored(Protocol):
+    """One genome's evaluation as an evaluator returns it (ens3_mj.evaluation.EvalResult):
+    the task fitness and how the episode went."""
+
+    fitness: float
+    steps: int
+    collided: bool
+
+
+Evaluator = Callable[[int, list[Genome]], Sequence["float | Scored"]]
+
+
+def task_fitness_of(results: Sequence[float | Scored]) -> tuple[np.ndarray, list[int], list[bool]]:
+    """The task fitnesses of `results` (evaluator results or plain numbers) and, for evaluator
+    results, their steps and collisions (empty lists for numbers)."""
+    if len(results) > 0 and all(hasattr(r, "fitness") for r in results):
+        return (np.asarray([r.fitness for r in results], dtype=np.float64),  # type: ignore
+                [int(r.steps) for r in results], [bool(r.collided) for r in results])
+    return np.asarray(results, dtype=np.float64), [], []
 
 
 class ENS3:
@@ -256,12 +282,13 @@ class ENS3:
             }
         return self._pending["episode_seed"], list(self._pending["genomes"])
 
-    def tell(self, task_fitness: Sequence[float]) -> GenerationResult:
-        """Apply costs, select the next population and advance the generation."""
+    def tell(self, task_fitness: Sequence[float] | Sequence[Scored]) -> GenerationResult:
+        """Apply costs, select the next population and advance the generation. Takes the
+        evaluator's results (EvalResult: task fitness, steps, collision) or plain numbers."""
         if self._pending is None:
             raise RuntimeError("tell() called without a pending ask(); call ask() first")
         genomes: list[Genome] = self._pending["genomes"]
-        task = np.asarray(task_fitness, dtype=np.float64)
+        task, steps, collided = task_fitness_of(task_fitness)
         if task.shape != (len(genomes),):
             raise ValueError(
                 f"tell() needs one fitness per genome ({len(genomes)}), got shape {task.shape}"
@@ -295,6 +322,8 @@ class ENS3:
             next_population_size=len(chosen),
             offspring=offspring,
             variation=cfg.variation_at(self.generation).to_dict(),
+            steps=steps,
+            collided=collided,
         )
         self._population = [(genomes[i], prot) for i, prot in chosen]
         self._pending = None

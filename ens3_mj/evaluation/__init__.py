@@ -22,11 +22,12 @@ from .engine import DEFAULT_SLOTS, Lockstep, SafeGrid, compile_model, network_in
 from .local import LocalEvaluator
 from .pool import DIE_ENV, PoolEvaluator, spec_to_config
 from .ray import RAY_CONNECT_TIMEOUT, RAY_INIT_TIMEOUT, RayEvaluator, check_ray_address
-from .results import RolloutResult, WorkersDied, worst_fitness
+from .results import EvalResult, RolloutResult, WorkersDied, worst_fitness
 from .rollout import Rollout
 
 __all__ = [
-    "DEFAULT_SLOTS", "DIE_ENV", "RAY_CONNECT_TIMEOUT", "RAY_INIT_TIMEOUT", "Evaluator",
+    "DEFAULT_SLOTS", "DIE_ENV", "RAY_CONNECT_TIMEOUT", "RAY_INIT_TIMEOUT", "EvalResult",
+    "Evaluator",
     "LocalEvaluator", "Lockstep", "PoolEvaluator", "RayEvaluator", "Rollout", "RolloutResult",
     "SafeGrid", "WorkersDied", "check_ray_address", "compile_model", "default_workers",
     "make_evaluator", "network_inputs", "spec_to_config", "worst_fitness",
@@ -36,11 +37,12 @@ __all__ = [
 @runtime_checkable
 class Evaluator(Protocol):
     """What the algorithm loop needs from an evaluator, wherever the rollouts run: `run` gives
-    each genome's RolloutResult, `evaluate` just the fitnesses (both in genome order)."""
+    each genome's RolloutResult (with its trace and start pose), `evaluate` the EvalResult the
+    algorithm's tell() takes (task fitness, steps, collision, failure); both in genome order."""
 
     def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]: ...
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]: ...
+    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]: ...
 
     def stats(self) -> list[dict]: ...
 

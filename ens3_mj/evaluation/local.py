@@ -10,7 +10,7 @@ from ..config import TaskSpec
 from ..ens3.genome import Genome
 from .engine import DEFAULT_SLOTS, Lockstep
 from .pool import _maxrss_kb
-from .results import RolloutResult, _finished
+from .results import EvalResult, RolloutResult, _finished, evaluations
 
 
 class LocalEvaluator:
@@ -22,8 +22,8 @@ class LocalEvaluator:
     def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
         return _finished(self.engine.run(genomes, seed), seed)
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        return [r.fitness for r in self.run(genomes, seed)]
+    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+        return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:
         return [{"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}]

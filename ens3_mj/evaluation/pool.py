@@ -17,7 +17,15 @@ from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..errors import UserError
 from .engine import DEFAULT_SLOTS, Lockstep
-from .results import RolloutResult, WorkersDied, _finished, log, worst_fitness
+from .results import (
+    EvalResult,
+    RolloutResult,
+    WorkersDied,
+    _finished,
+    evaluations,
+    log,
+    worst_fitness,
+)
 
 #: Test hook (environment variable naming a file): a worker that finds the file when jobs
 #: arrive deletes it and dies (os._exit), once; see `_die_if_asked`.
@@ -228,8 +236,8 @@ class PoolEvaluator:
         w.conn.close()
         self._pool[self._pool.index(w)] = self._spawn()
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        return [r.fitness for r in self.run(genomes, seed)]
+    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+        return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:
         """Peak resident memory of each worker (getrusage in the worker)."""

@@ -13,7 +13,7 @@ from ..ens3.genome import Genome
 from ..errors import UserError
 from .engine import DEFAULT_SLOTS, Lockstep
 from .pool import DIE_ENV, _die_if_asked, _maxrss_kb, _pack, _unpack, spec_to_config
-from .results import RolloutResult, WorkersDied, _finished, log
+from .results import EvalResult, RolloutResult, WorkersDied, _finished, evaluations, log
 
 
 class RayEvaluator:
@@ -91,8 +91,8 @@ class RayEvaluator:
             top_up(a)
         return _finished(results, seed)
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[float]:
-        return [r.fitness for r in self.run(genomes, seed)]
+    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+        return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:
         return self.ray.get([a.stats.remote() for a in self.actors])

@@ -24,6 +24,17 @@ def worst_fitness(spec: TaskSpec) -> float:
     return 0.0
 
 
+@dataclass(frozen=True)
+class EvalResult:
+    """What an evaluator gives the algorithm loop for one genome: its task fitness (the
+    episode's score; the algorithm subtracts its own size costs) and how the episode went."""
+
+    fitness: float
+    steps: int  # control steps run (fewer than the task's when a collision ended it)
+    collided: bool
+    failed: bool = False  # numerically unstable: scored worst_fitness
+
+
 @dataclass
 class RolloutResult:
     fitness: float
@@ -33,11 +44,20 @@ class RolloutResult:
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     trace: dict[str, np.ndarray] = field(default_factory=dict)
 
+    def evaluation(self) -> EvalResult:
+        """The part the algorithm loop uses (no trace, no start pose)."""
+        return EvalResult(float(self.fitness), int(self.steps), bool(self.collided),
+                          bool(self.failed))
+
 
 def _warn_failed(result: RolloutResult, seed: int) -> None:
     log.warning("rollout went numerically unstable (non-finite physics, network outputs or "
                 "fitness) at step %d (seed %d); scored as failed (fitness %g)", result.steps,
                 seed, result.fitness)
+
+
+def evaluations(results: Sequence[RolloutResult]) -> list[EvalResult]:
+    return [r.evaluation() for r in results]
 
 
 class WorkersDied(UserError, RuntimeError):
