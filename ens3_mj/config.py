@@ -399,10 +399,10 @@ def _variation(key: str, v: Any) -> None:
 
 
 def _schedule(key: str, v: Any) -> None:
-    from .ens3.algorithm import _parse_schedule
+    from .ens3.algorithm import SCHEDULE_EXAMPLE, _parse_schedule
 
     if v is not None and not isinstance(v, list | dict):
-        _fail_key(key, "must be a list like [{generation: 50, p_delete_neuron: 0.05}]", v)
+        _fail_key(key, f"must be a list like {SCHEDULE_EXAMPLE}", v)
     for start in _parse_schedule(v):
         if start > MAX_GENERATIONS:
             _fail_key(key, f"names generation {start}, beyond {MAX_GENERATIONS}", v)

@@ -53,7 +53,7 @@ def test_config_defaults_and_round_trip():
         ({"schedule": {50: {"p_delete": 0.1}}}, "schedule.50: unknown key 'p_delete'"),
         ({"schedule": {50: {"p_delete_neuron": 1.1}}}, "schedule.50.p_delete_neuron is a prob"),
         ({"schedule": {50: 0.1}}, "schedule.50 must be a mapping"),
-        ({"schedule": "50"}, "schedule must map a start generation"),
+        ({"schedule": "50"}, "schedule must list start generations"),
     ],
 )
 def test_config_rejects(mapping, message):
@@ -269,3 +269,13 @@ def test_variation_params_object_accepted():
     assert len(genomes) == 4 and all(g.inputs == ["a", "b"] for g in genomes)
     with pytest.raises(UserError, match="seed must be"):
         ENS3(cfg, ["a"], ["b"], seed=-1)
+
+
+def test_schedule_hints_name_one_form():
+    """Every message about a malformed schedule suggests the list form the task files use."""
+    from ens3_mj.ens3.algorithm import SCHEDULE_EXAMPLE, _parse_schedule
+
+    for bad in (5, {"x": {}}, [3], [{"generation": "abc"}]):
+        with pytest.raises(UserError) as e:
+            _parse_schedule(bad)
+        assert str(e.value).endswith(f"e.g. schedule={SCHEDULE_EXAMPLE}"), str(e.value)

@@ -305,3 +305,12 @@ def test_the_library_check_is_typed_and_checks_values_as_the_command_does(files)
     r = check(Genome.load(files["good"]), "light", port="virtual", seed=2, duration=0.4)
     assert isinstance(r, CheckResult) and r.steps == r.robot.steps == 10 and r.seed == 2
     assert r.virtual_collisions is not None and r.to_dict()["verdict"]["text"] == r.verdict
+
+
+def test_no_arguments_is_a_usage_error_on_stderr():
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.transfer"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and r.stdout == "" and len(lines) == 1, r.stderr
+    assert lines[0].startswith("error: usage: python -m ens3_mj.transfer {run,check}")
+

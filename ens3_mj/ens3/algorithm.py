@@ -111,6 +111,11 @@ class ENS3Config:
         }
 
 
+#: The one schedule form every message suggests: the list form the task files use (a mapping
+#: {50: {p_delete_neuron: 0.05}} is read too).
+SCHEDULE_EXAMPLE = "[{generation: 50, p_delete_neuron: 0.05}]"
+
+
 def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
     if schedule is None:
         return {}
@@ -118,8 +123,8 @@ def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
         schedule = _schedule_from_list(schedule)
     if not isinstance(schedule, Mapping):
         raise UserError(
-            f"schedule must map a start generation to parameter overrides, got {schedule!r}; "
-            "e.g. schedule: {50: {p_delete_neuron: 0.05}} or [{generation: 50, ...}]"
+            f"schedule must list start generations with parameter overrides, got {schedule!r}; "
+            f"e.g. schedule={SCHEDULE_EXAMPLE}"
         )
     out: dict[int, dict[str, Any]] = {}
     for key, overrides in schedule.items():
@@ -130,7 +135,8 @@ def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
             start = int(key)
         if start is None or start < 0:
             raise UserError(
-                f"schedule key {key!r} must be a generation number >= 0; e.g. schedule: {{50: ...}}"
+                f"schedule key {key!r} must be a generation number >= 0; e.g. "
+                f"schedule={SCHEDULE_EXAMPLE}"
             )
         if not isinstance(overrides, Mapping):
             raise UserError(
@@ -149,7 +155,7 @@ def _schedule_from_list(entries: list[Any] | tuple[Any, ...]) -> dict[Any, dict[
         if not isinstance(entry, Mapping) or "generation" not in entry:
             raise UserError(
                 f"schedule[{k}] must be a mapping with a 'generation' key, got {entry!r}; "
-                "e.g. - {generation: 50, p_delete_neuron: 0.05}"
+                f"e.g. schedule={SCHEDULE_EXAMPLE}"
             )
         start = entry["generation"]
         if isinstance(start, bool) or not isinstance(start, int | str):

@@ -181,7 +181,10 @@ def help_text(command: str | None) -> str:
 
 def main(argv: list[str], session: Session | None = None) -> int:
     session = Session() if session is None else session
-    if not argv or argv[0] in ("-h", "--help", "help"):
+    if not argv:  # nothing to do is a usage error, not success (a script would go on)
+        raise UserError("usage: python -m ens3_mj.transfer {run,check} genome=PATH "
+                        "port=DEVICE [key=value ...]; see --help for every key")
+    if argv[0] in ("-h", "--help", "help"):
         say(help_text(None))
         return EXIT_OK
     command, rest = argv[0], argv[1:]
