@@ -11,6 +11,7 @@ cannot drift), printed so that `--help | head` ends cleanly.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import re
@@ -332,18 +333,14 @@ class Args:
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
 
-    def get(self, name: str, default: Any = None) -> Any:
-        return self.values[name] if name in self.given else default
-
 
 def parse_keys(argv: Sequence[str], keys: Sequence[Key], *, hint: str = "see --help",
-               positional: int = 0, extra: bool = False, raw: bool = False) -> Args:
+               positional: int = 0, extra: bool = False) -> Args:
     """Parse `key=value` words against `keys`: an unknown key (unless `extra`), a word without
     `=` (beyond `positional` of them) or a bad value is one UserError. A key given twice keeps
-    its last value, as Hydra does. `raw`: keep the values as text (only names checked), for a
-    command that checks them in its own order."""
+    its last value, as Hydra does."""
     by_name = {k.name: k for k in keys}
-    values = {k.name: k.default for k in keys}
+    values = {k.name: copy.copy(k.default) for k in keys}  # a list default is not shared
     given: set[str] = set()
     words: list[str] = []
     rest: list[str] = []
@@ -359,7 +356,7 @@ def parse_keys(argv: Sequence[str], keys: Sequence[Key], *, hint: str = "see --h
                 rest.append(a)
                 continue
             raise UserError(f"unknown key {name!r}; use {', '.join(by_name)}")
-        values[name] = value if raw else by_name[name].parse(value)
+        values[name] = by_name[name].parse(value)
         given.add(name)
     return Args(values, frozenset(given), words, rest)
 
