@@ -13,7 +13,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -114,6 +114,11 @@ class ENS3Config:
         }
 
 
+#: The one schedule form every message suggests: the list form the task files use (a mapping
+#: {50: {p_delete_neuron: 0.05}} is read too).
+SCHEDULE_EXAMPLE = "[{generation: 50, p_delete_neuron: 0.05}]"
+
+
 def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
     if schedule is None:
         return {}
@@ -121,8 +126,8 @@ def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
         schedule = _schedule_from_list(schedule)
     if not isinstance(schedule, Mapping):
         raise UserError(
-            f"schedule must map a start generation to parameter overrides, got {schedule!r}; "
-            "e.g. schedule: {50: {p_delete_neuron: 0.05}} or [{generation: 50, ...}]"
+            f"schedule must list start generations with parameter overrides, got {schedule!r}; "
+            f"e.g. schedule={SCHEDULE_EXAMPLE}"
         )
     out: dict[int, dict[str, Any]] = {}
     for key, overrides in schedule.items():
@@ -133,7 +138,8 @@ def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
             start = int(key)
         if start is None or start < 0:
             raise UserError(
-                f"schedule key {key!r} must be a generation number >= 0; e.g. schedule: {{50: ...}}"
+                f"schedule key {key!r} must be a generation number >= 0; e.g. "
+                f"schedule={SCHEDULE_EXAMPLE}"
             )
         if not isinstance(overrides, Mapping):
             raise UserError(
@@ -152,7 +158,7 @@ def _schedule_from_list(entries: list[Any] | tuple[Any, ...]) -> dict[Any, dict[
         if not isinstance(entry, Mapping) or "generation" not in entry:
             raise UserError(
                 f"schedule[{k}] must be a mapping with a 'generation' key, got {entry!r}; "
-                "e.g. - {generation: 50, p_delete_neuron: 0.05}"
+                f"e.g. schedule={SCHEDULE_EXAMPLE}"
             )
         start = entry["generation"]
         if isinstance(start, bool) or not isinstance(start, int | str):
@@ -180,6 +186,14 @@ class GenerationResult:
     next_population_size: int
     offspring: list[int]  # entries each individual contributes to the next population
     variation: dict[str, Any]  # the variation parameters in force this generation
+    # how each episode went, when tell() got evaluator results (EvalResult) rather than numbers
+    steps: list[int] = field(default_factory=list)
+    collided: list[bool] = field(default_factory=list)
+
+    @property
+    def collisions(self) -> int:
+        """Individuals whose episode ended in a collision (0 when tell() got numbers)."""
+        return sum(self.collided)
 
     @property
     def best_fitness(self) -> float:
@@ -200,7 +214,25 @@ class GenerationResult:
         return d
 
 
-Evaluator = Callable[[int, list[Genome]], Sequence[float]]
+class Scored(Protocol):
+    """One genome's evaluation as an evaluator returns it (ens3_mj.evaluation.EvalResult):
+    the task fitness and how the episode went."""
+
+    fitness: float
+    steps: int
+    collided: bool
+
+
+Evaluator = Callable[[int, list[Genome]], Sequence["float | Scored"]]
+
+
+def task_fitness_of(results: Sequence[float | Scored]) -> tuple[np.ndarray, list[int], list[bool]]:
+    """The task fitnesses of `results` (evaluator results or plain numbers) and, for evaluator
+    results, their steps and collisions (empty lists for numbers)."""
+    if len(results) > 0 and all(hasattr(r, "fitness") for r in results):
+        return (np.asarray([r.fitness for r in results], dtype=np.float64),  # type: ignore
+                [int(r.steps) for r in results], [bool(r.collided) for r in results])
+    return np.asarray(results, dtype=np.float64), [], []
 
 
 class ENS3:
@@ -259,12 +291,13 @@ class ENS3:
             }
         return self._pending["episode_seed"], list(self._pending["genomes"])
 
-    def tell(self, task_fitness: Sequence[float]) -> GenerationResult:
-        """Apply costs, select the next population and advance the generation."""
+    def tell(self, task_fitness: Sequence[float] | Sequence[Scored]) -> GenerationResult:
+        """Apply costs, select the next population and advance the generation. Takes the
+        evaluator's results (EvalResult: task fitness, steps, collision) or plain numbers."""
         if self._pending is None:
             raise RuntimeError("tell() called without a pending ask(); call ask() first")
         genomes: list[Genome] = self._pending["genomes"]
-        task = np.asarray(task_fitness, dtype=np.float64)
+        task, steps, collided = task_fitness_of(task_fitness)
         if task.shape != (len(genomes),):
             raise ValueError(
                 f"tell() needs one fitness per genome ({len(genomes)}), got shape {task.shape}"
@@ -298,6 +331,8 @@ class ENS3:
             next_population_size=len(chosen),
             offspring=offspring,
             variation=cfg.variation_at(self.generation).to_dict(),
+            steps=steps,
+            collided=collided,
         )
         self._population = [(genomes[i], prot) for i, prot in chosen]
         self._pending = None
