@@ -15,12 +15,16 @@ is `mj_step1` + `mj_step2`), without computing the kinematics twice. When the ne
 readings at least one step old (`robot.latency_steps` >= 1, the default) and no light is
 sensed, the same C calls run in two calls per robot instead of three (`_step_lagged`).
 
-A model's `opt.disableflags` is toggled around the sensing call, so one MjModel must not be
-stepped from two threads at once (each process and each SimRobot has its own).
+The sensing calls run on a copy of the model with the sensor flag on (`Lockstep._sensing`), so
+each robot's C calls of a control step follow one another in one loop. The start of an episode
+still toggles the model's `opt.disableflags` around its first casts, so one MjModel must not
+be stepped from two threads at once (each process and each SimRobot has its own); options
+changed on `Lockstep.model` after construction do not reach the copy.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
 from collections.abc import Hashable, Sequence
@@ -160,6 +164,11 @@ class Lockstep:
                  slots: int = DEFAULT_SLOTS) -> None:
         self.spec = spec
         self.model = compile_model(spec) if model is None else model
+        # the same model with its sensors on: a sensing step is a call on this copy instead of
+        # toggling the flag around a loop of its own (MjData does not care which of two equal
+        # models steps it; only the sensor flag differs)
+        self._sensing = copy.copy(self.model)
+        self._sensing.opt.disableflags = self.model.opt.disableflags & ~_SENSOR_FLAG
         self.noise = noise
         self.capacity = max(1, int(slots))
         self.episode = ep = Episode(spec, self.model, noise=noise)
@@ -402,6 +411,7 @@ class Lockstep:
         if self._lagged:
             return self._step_lagged(act, motors, speeds)
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
+        ms = self._sensing
         more = ep.substeps - 1
         obstacle = ep.obstacle_flags
         floor_first = self._floor_first
@@ -412,9 +422,9 @@ class Lockstep:
         for i in act:
             s = slots[i]
             d = s.data
-            c = s.ctrl
+            c = s.cmv
             c[0], c[1] = speeds[i]
-            q = s.qpos
+            q = s.qmv
             try:
                 # the contacts checked below are found at the start of the last substep:
                 # note where the robot is then
@@ -430,36 +440,27 @@ class Lockstep:
             except mujoco.FatalError as exc:
                 log.warning("MuJoCo error in a rollout: %s", exc)
                 s.failed = True
-                continue
-            if s.collided or not d.ncon or safe(x, y):
-                continue
-            con = d.contact
-            # a floor contact has the floor (a plane, the lowest geom type) as geom1
-            if floor_first and not any(con.geom1.tolist()):
-                continue
-            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
-            if s.collided and term:
+            else:
+                if not (s.collided or not d.ncon or safe(x, y)):
+                    con = d.contact
+                    # a floor contact has the floor (a plane, the lowest geom type) as geom1
+                    if not floor_first or any(con.geom1.tolist()):
+                        s.collided = any(obstacle[a] or obstacle[b]
+                                         for a, b in con.geom.tolist())
+                        if s.collided and term:
+                            ended.append(i)
+            # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
+            try:
+                step1(ms, d)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+            # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
+            # checks qpos and qvel right after the integration
+            w = s.wmv
+            if s.failed or w[3] or w[4] or w[5]:
+                s.failed = True
                 ended.append(i)
-        # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
-        opt = m.opt
-        flags = opt.disableflags
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in act:
-                s = slots[i]
-                try:
-                    step1(m, s.data)
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
-                # checks qpos and qvel right after the integration
-                w = s.warning
-                if s.failed or w[3] or w[4] or w[5]:
-                    s.failed = True
-                    ended.append(i)
-        finally:
-            opt.disableflags = flags
         t = self._t
         t += self._on  # idle slots stay at t = 0
         self._clock += 1
@@ -515,7 +516,7 @@ class Lockstep:
         the composer task). The readings of p(t) therefore come out of step t, and an episode
         that ends gets the final sensing `mj_step1` of the split order.
         """
-        m, ep, slots = self.model, self.episode, self.slots
+        m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
         step, step1 = mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         xa = ep.qpos_adr
@@ -525,41 +526,28 @@ class Lockstep:
         cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
         term = self.spec.terminate_on_collision
         t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
-        tl = t.tolist()
         tc = self._common_t()
         ended: list[int] = []
-        skip: set[int] = set()  # no more physics this step (the split order had ended them)
-        opt = m.opt
-        flags = opt.disableflags
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in act:
-                s = slots[i]
-                c = s.cmv
-                c[0], c[1] = speeds[i]
-                try:
-                    step(m, s.data, 1)  # mj_step1 at p(t) with the casts, then mj_step2
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                    ended.append(i)
-                    skip.add(i)
-                    continue
-                w = s.wmv
-                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
-                    s.failed, s.fail_at = True, tl[i]
-                    ended.append(i)
-                    skip.add(i)
-                elif w[5] or s.failed:  # it ends after this step; like the split order, its
-                    s.failed = True  # physics and collision test go on until then
-                    ended.append(i)
-        finally:
-            opt.disableflags = flags
         for i in act:
-            if skip and i in skip:
-                continue
             s = slots[i]
             d = s.data
+            c = s.cmv
+            c[0], c[1] = speeds[i]
+            try:
+                step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                ended.append(i)
+                continue
+            w = s.wmv
+            if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
+                s.failed, s.fail_at = True, int(t[i])
+                ended.append(i)
+                continue
+            if w[5] or s.failed:  # it ends after this step; like the split order, its
+                s.failed = True  # physics and collision test go on until then
+                ended.append(i)
             q = s.qmv
             try:
                 # the contacts checked below are found at the start of the last substep:
@@ -573,7 +561,6 @@ class Lockstep:
                 s.failed = True
                 ended.append(i)
                 continue
-            w = s.wmv
             if (w[3] or w[4] or w[5]) and not s.failed:
                 s.failed = True
                 ended.append(i)
@@ -614,6 +601,7 @@ class Lockstep:
         reward = step_reward(False, ep.weights, motors, self._light)
         self._fitness += reward
         if self._tracing:
+            tl = t.tolist()
             for i in act:
                 s = slots[i]
                 if s.rec is not None:
@@ -624,30 +612,26 @@ class Lockstep:
             return []
         # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
         finish = sorted(set(ended))
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in finish:
-                s = slots[i]
-                if s.failed or s.job is None:
-                    continue
-                try:
-                    step1(m, s.data)
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                    continue
-                w = s.wmv
-                if w[3] or w[4] or w[5]:
-                    s.failed = True
-                elif s.rec is not None:
-                    tn = int(self._t[i])
-                    _, gain, offset, _ = self._tables[s.job.seed]
-                    r = s.rays[None]
-                    last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
-                            else ep.ir.readings(r))
-                    s.rec["proximity"].append(last[0])
-        finally:
-            opt.disableflags = flags
+        for i in finish:
+            s = slots[i]
+            if s.failed or s.job is None:
+                continue
+            try:
+                step1(ms, s.data)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                continue
+            w = s.wmv
+            if w[3] or w[4] or w[5]:
+                s.failed = True
+            elif s.rec is not None:
+                tn = int(self._t[i])
+                _, gain, offset, _ = self._tables[s.job.seed]
+                r = s.rays[None]
+                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                        else ep.ir.readings(r))
+                s.rec["proximity"].append(last[0])
         return self._finish(act, finish)
 
     def _finish(self, act: list[int], finish: list[int]) -> list[tuple[Hashable, RolloutResult]]:
