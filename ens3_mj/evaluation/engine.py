@@ -57,6 +57,8 @@ DEFAULT_SLOTS = 64
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+# np.dot's C function without the __array_function__ dispatch (a third of a per-network call)
+_dot = getattr(np.dot, "_implementation", np.dot)
 
 
 def compile_model(spec: TaskSpec) -> mujoco.MjModel:
@@ -126,7 +128,7 @@ class _Slot:
 
     __slots__ = ("data", "rays", "sites", "xmat", "lamps", "ctrl", "qpos", "warning", "mocap",
                  "job", "wb", "x", "a", "n1", "nn", "collided", "failed", "start_pose", "rec",
-                 "deadline", "cmv", "qmv", "wmv", "fail_at")
+                 "deadline", "cmv", "qmv", "wmv", "fail_at", "gains")
 
     def __init__(self, engine: Lockstep) -> None:
         m, ep = engine.model, engine.episode
@@ -140,6 +142,7 @@ class _Slot:
         self.cmv, self.qmv, self.wmv = (memoryview(d.ctrl), memoryview(d.qpos),
                                         memoryview(self.warning))
         self.fail_at = -1  # the step count a failure found early is reported at
+        self.gains: list | None = None  # per step t, the motion noise's (gL, gR, gw) or None
         self.mocap = d.mocap_pos[ep.lamp_mocap] if ep.lamp_mocap >= 0 else None
         self.job: _Job | None = None
         self.wb = np.zeros((0, 0))
@@ -181,6 +184,7 @@ class Lockstep:
         self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
         self._motor: dict[int, np.ndarray | None] = {}  # seed -> motion-noise draws
         self._motor_gain: dict[int, np.ndarray | None] = {}  # seed -> (steps, 3) wheel gains
+        self._motor_rows: dict[int, list | None] = {}  # the same as lists, for the lagged loop
         self._latency = ep.latency  # network inputs are this many control steps old
         self._seeds: dict[int, int] = {}  # seed -> active slots running it
         self._width = 1  # widest network (non-input neurons) among the active slots
@@ -241,6 +245,7 @@ class Lockstep:
             setattr(self, name, new)
         for i, slot in enumerate(self.slots):
             self._bind(slot, i)
+        self._nets = None
 
     def _bind(self, s: _Slot, i: int) -> None:
         s.x = self._S[i, :s.n1]
@@ -263,6 +268,7 @@ class Lockstep:
                     del self._tables[k]
                     self._motor.pop(k, None)
                     self._motor_gain.pop(k, None)
+                    self._motor_rows.pop(k, None)
             draws = self.episode.draws(episode_seed(seed))
             lv = self.episode.levels
             tables = self.episode.prox_tables(draws)  # the IR model's per-step gain, offset
@@ -272,8 +278,9 @@ class Lockstep:
             self._motor[seed] = mn = draws.motor_noise
             # motor_commands' gains gL, gR, gw of every step, computed once (same expressions)
             lvl = self.episode.motor_level
-            self._motor_gain[seed] = None if mn is None else np.stack(
+            self._motor_gain[seed] = g = None if mn is None else np.stack(
                 (1.0 + lvl * mn[:, 0], 1.0 + lvl * mn[:, 1], 1.0 + 0.5 * lvl * mn[:, 2]), axis=1)
+            self._motor_rows[seed] = None if g is None else g.tolist()  # the same floats
         return self._tables[seed]
 
     # -- feeding -------------------------------------------------------------------------
@@ -352,6 +359,7 @@ class Lockstep:
         self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
         s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
         s.fail_at = -1
+        s.gains = self._motor_rows[job.seed]
         s.deadline = self._clock + self.spec.steps
         self._deadline.setdefault(s.deadline, []).append(i)
         self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
@@ -373,26 +381,13 @@ class Lockstep:
         act = self.active
         if not act:
             return []
+        if self._lagged:
+            return self._step_lagged(act)
         spec, ep, m = self.spec, self.episode, self.model
         slots = self.slots
-        S = self._S
-        # network inputs of the whole batch, then one W @ [1, o] per network (as Network.step)
-        col = 1
-        prox, light = self._observed()
-        for group in spec.inputs:
-            if group == "proximity":
-                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
-            else:
-                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
-                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
-            col += N_SENSORS
-        dot = np.dot
-        for i in act:
-            s = slots[i]
-            dot(s.wb, s.x, out=s.a)
-        w = self._width
+        self._network(act)
         c0 = 1 + self.n_in
-        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+        S = self._S
         # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
         # wheel speeds, lamps
         motors = S[:, c0:c0 + 2]
@@ -408,8 +403,6 @@ class Lockstep:
             tl = self._t.tolist()
             for i in act:
                 slots[i].mocap[:] = self._lamp_table[tl[i]]
-        if self._lagged:
-            return self._step_lagged(act, motors, speeds)
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
         ms = self._sensing
         more = ep.substeps - 1
@@ -493,6 +486,38 @@ class Lockstep:
             return []
         return self._finish(act, sorted(set(ended)))
 
+    def _network(self, act: list[int]) -> None:
+        """One step of every active network: the batch's inputs, then W @ [1, o] per network
+        (the very product Network.step computes), then tanh of the batch's activations."""
+        S = self._S
+        col = 1
+        prox, light = self._observed()
+        for group in self.spec.inputs:
+            if group == "proximity":
+                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
+            else:
+                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
+                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
+            col += N_SENSORS
+        nets = self._nets
+        if nets is None:
+            slots = self.slots
+            self._nets = nets = [(slots[i].wb, slots[i].x, slots[i].a) for i in act]
+        dot = _dot
+        for wb, x, a in nets:
+            dot(wb, x, a)
+        w = self._width
+        c0 = 1 + self.n_in
+        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+
+    def _fail_row(self, i: int) -> None:
+        """Slot `i`'s network gave NaN outputs (e.g. inf - inf in its sums): its rollout fails
+        now, its wheels get 0 (never a NaN control) and it ends after this step."""
+        c0 = 1 + self.n_in
+        self._S[i, c0:c0 + 2] = 0.0
+        self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
+        self.slots[i].failed = True
+
     def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
         """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
         its wheels get 0 (never a NaN control) and it ends after this step."""
@@ -502,9 +527,8 @@ class Lockstep:
                 self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
                 self.slots[i].failed = True
 
-    def _step_lagged(self, act: list[int], motors: np.ndarray, speeds: list
-                     ) -> list[tuple[Hashable, RolloutResult]]:
-        """The physics and sensing of one control step in two MuJoCo calls per robot.
+    def _step_lagged(self, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+        """The network, physics and sensing of one control step in two MuJoCo calls per robot.
 
         The split order of `step` ends a control step with a sensing `mj_step1` at the new
         pose, so that the next network can read it. When the network acts on readings at
@@ -515,8 +539,27 @@ class Lockstep:
         not enter `mj_step1`), so every number is the same (tests/test_evaluator.py against
         the composer task). The readings of p(t) therefore come out of step t, and an episode
         that ends gets the final sensing `mj_step1` of the split order.
+
+        The wheel commands are computed per robot in the physics loop, in Python floats with
+        `motor_commands`' operations in its order (IEEE double arithmetic either way, so the
+        same numbers as the composer's numpy), which saves a dozen numpy calls per step.
         """
         m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
+        self._network(act)
+        c0 = 1 + self.n_in
+        motors = self._S[:, c0:c0 + 2]
+        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
+        # the commanded wheel speeds of all rows in two numpy calls
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        sl = speed.tolist()
+        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
+        if self._lamp_table:
+            for i in act:
+                slots[i].mocap[:] = self._lamp_table[tl[i]]
+        tracing = self._tracing
+        cmd = self._cmd
         step, step1 = mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         xa = ep.qpos_adr
@@ -525,14 +568,27 @@ class Lockstep:
         grid = self._grid
         cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
         term = self.spec.terminate_on_collision
-        t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
         tc = self._common_t()
         ended: list[int] = []
         for i in act:
             s = slots[i]
+            v0, v1 = sl[i]
+            if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
+                self._fail_row(i)
+                v0 = v1 = 0.0  # rint(0 * max_speed)
+            g = s.gains
+            if g is not None:  # motor_commands with this step's motion noise, term by term
+                gl, gr, gw = g[tl[i]]
+                vl = gl * v0
+                vr = gr * v1
+                mean = (vl + vr) * 0.5
+                half = gw * ((vr - vl) * 0.5)
+                v0, v1 = mean - half, mean + half
+            if tracing:
+                cmd[i] = v0, v1
             d = s.data
             c = s.cmv
-            c[0], c[1] = speeds[i]
+            c[0], c[1] = v0, v1
             try:
                 step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
             except mujoco.FatalError as exc:
@@ -542,7 +598,7 @@ class Lockstep:
                 continue
             w = s.wmv
             if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
-                s.failed, s.fail_at = True, int(t[i])
+                s.failed, s.fail_at = True, tl[i]
                 ended.append(i)
                 continue
             if w[5] or s.failed:  # it ends after this step; like the split order, its
@@ -579,6 +635,7 @@ class Lockstep:
             s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
             if s.collided and term:
                 ended.append(i)
+        t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
         np.concatenate(self._ray_views, out=self._rays.reshape(-1))
         if len(self._seeds) == 1:
@@ -601,7 +658,6 @@ class Lockstep:
         reward = step_reward(False, ep.weights, motors, self._light)
         self._fitness += reward
         if self._tracing:
-            tl = t.tolist()
             for i in act:
                 s = slots[i]
                 if s.rec is not None:
@@ -673,6 +729,7 @@ class Lockstep:
     def _update_width(self) -> None:
         """Widest network among the active slots: tanh runs over that many columns only."""
         self._width = max((self.slots[i].nn for i in self.active), default=1)
+        self._nets = None  # the active slots' (wb, x, a), rebuilt by the next _network
 
     def _common_t(self) -> int | None:
         """The step t of every active slot when they all started together (a generation's
