@@ -47,6 +47,17 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+try:  # numpy >= 2
+    from numpy._core.multiarray import interp as _interp
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy 1.26
+    from numpy.core.multiarray import interp as _interp
+    from numpy.core.umath import clip as _clip
+# `_interp` and `_clip` are the C functions np.interp and np.clip end in (float64 arrays and
+# scalar bounds: the same call, so the same numbers). Their Python wrappers cost more than the
+# work in the batch readings, whose code and arrays are cold in the cache after a batch's
+# physics (BENCHMARKS.md, issue 13).
+
 N_SENSORS = 8
 PROX_MAX = 1023.0
 LIGHT_DARK = 500.0
@@ -323,14 +334,14 @@ def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
     from the table either way (`left=0` for -1, the table's last value 0 beyond 120 mm), so the
     range clamp is folded into the interpolation.
     """
-    lit = np.interp(rays * 1000.0, PROX_TABLE_MM, PROX_TABLE_READING, left=0.0)
+    lit = _interp(rays * 1000.0, PROX_TABLE_MM, PROX_TABLE_READING, 0.0, None)
     clean = strongest_ray(lit, rays.shape)
     if gain is None:
         return np.rint(clean, out=clean)
     clean *= gain
     clean += offset
     np.rint(clean, out=clean)
-    return np.clip(clean, 0.0, PROX_MAX, out=clean)
+    return _clip(clean, 0.0, PROX_MAX, out=clean)
 
 
 def light_readings(pos: np.ndarray, axis: np.ndarray, lamps: np.ndarray, visible: np.ndarray,
@@ -526,7 +537,7 @@ class MeasuredIr(IrModel):
 
     def readings(self, rays: np.ndarray, gain: np.ndarray | None = None,
                  offset: np.ndarray | None = None) -> np.ndarray:
-        lit = np.interp(rays * 1000.0, _MEAS_GRID_MM, _MEAS_GRID_R, left=0.0, right=0.0)
+        lit = _interp(rays * 1000.0, _MEAS_GRID_MM, _MEAS_GRID_R, 0.0, 0.0)
         clean = strongest_ray(lit, rays.shape)
         if gain is None:
             clean += self.p["floor_median"]
@@ -534,7 +545,7 @@ class MeasuredIr(IrModel):
             clean *= gain
             clean += offset
         np.rint(clean, out=clean)
-        return np.clip(clean, 0.0, PROX_MAX, out=clean)
+        return _clip(clean, 0.0, PROX_MAX, out=clean)
 
 
 class KsimIr(IrModel):

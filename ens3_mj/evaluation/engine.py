@@ -57,8 +57,10 @@ DEFAULT_SLOTS = 64
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-# np.dot's C function without the __array_function__ dispatch (a third of a per-network call)
+# np.dot's and np.concatenate's C functions without the __array_function__ dispatch (a third
+# of a per-network call; the dispatcher walks the 64 ray views of a concatenation in Python)
 _dot = getattr(np.dot, "_implementation", np.dot)
+_concat = getattr(np.concatenate, "_implementation", np.concatenate)
 
 
 def compile_model(spec: TaskSpec) -> mujoco.MjModel:
@@ -81,17 +83,21 @@ def network_inputs(spec: TaskSpec, proximity: np.ndarray, light: np.ndarray) -> 
 
 class SafeGrid:
     """Cells of the arena where the robot cannot touch a wall or an obstacle, so the contact
-    list need not be searched: every robot geom lies within `reach` of the robot's root
-    position (bounding spheres from the compiled model) and walls and obstacles are vertical
-    prisms, so a horizontal clearance above reach (plus margins) rules any contact out."""
+    list need not be searched: every robot geom that can take part in a contact lies within
+    `reach` of the robot's root position (bounding spheres from the compiled model) and walls
+    and obstacles are vertical prisms, so a horizontal clearance above reach (plus margins)
+    rules any contact out. A geom with contype and conaffinity 0 and in no explicit pair
+    never collides (MuJoCo's filter), so it does not count: the top plate would add 10 mm."""
 
     CELL = 0.005  # m
 
     def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int) -> None:
         d = mujoco.MjData(model)
         mujoco.mj_forward(model, d)
+        paired = set(model.pair_geom1.tolist()) | set(model.pair_geom2.tolist())
         robot = [g for g in range(model.ngeom)
-                 if model.body_rootid[model.geom_bodyid[g]] == root_body]
+                 if model.body_rootid[model.geom_bodyid[g]] == root_body
+                 and (model.geom_contype[g] or model.geom_conaffinity[g] or g in paired)]
         self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
                          + float(model.geom_rbound[g]) for g in robot)
         margin = 2.0 * float(model.geom_margin.max()) + 1e-3
@@ -458,7 +464,7 @@ class Lockstep:
         t += self._on  # idle slots stay at t = 0
         self._clock += 1
         ended += self._deadline.pop(self._clock, ())
-        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        _concat(self._ray_views, out=self._rays.reshape(-1))
         one_seed = len(self._seeds) == 1
         lgain = None
         if one_seed:
@@ -637,7 +643,7 @@ class Lockstep:
                 ended.append(i)
         t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
-        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        _concat(self._ray_views, out=self._rays.reshape(-1))
         if len(self._seeds) == 1:
             _, gain, offset, _ = self._tables[next(iter(self._seeds))]
             if gain is None:
