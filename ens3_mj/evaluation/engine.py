@@ -103,20 +103,27 @@ class SafeGrid:
         margin = 2.0 * float(model.geom_margin.max()) + 1e-3
         half = float(spec.arena.get("size", 1.0)) / 2
         h = self.CELL
-        self.n = n = int(math.ceil(2 * half / h))
-        self.x0 = -half
+        # the arena's cells and a ring of unsafe cells around them
+        self.n = n = int(math.ceil(2 * half / h)) + 2
+        self.x0 = -half - h
         self.inv = 1.0 / h
         centres = self.x0 + (np.arange(n) + 0.5) * h
         cx, cy = np.meshgrid(centres, centres, indexing="ij")
         clear = clearance_many(spec.arena, np.stack((cx.ravel(), cy.ravel()), axis=1))
-        free = clear > self.reach + h * math.sqrt(0.5) + margin
-        self.cells = bytes(free.astype(np.uint8))  # row-major: cell (ix, iy) at ix * n + iy
+        free = (clear > self.reach + h * math.sqrt(0.5) + margin).reshape(n, n)
+        free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+        self.cells = bytes(free.astype(np.uint8).ravel())  # cell (ix, iy) at ix * n + iy
+        # lo < x < hi and lo < y < hi keeps the cell indices inside the ring: a point there
+        # maps to a safe cell's row or column or a neighbour (rounding; the 1 mm above covers
+        # a neighbour's half-diagonal), never off the grid
+        k = np.flatnonzero(free.any(axis=0) | free.any(axis=1))
+        self.lo, self.hi = ((self.x0 + h * int(k[0]), self.x0 + h * (int(k[-1]) + 1)) if len(k)
+                            else (0.0, 0.0))
 
     def safe(self, x: float, y: float) -> bool:
-        u = (x - self.x0) * self.inv
-        v = (y - self.x0) * self.inv
-        n = self.n
-        return 0.0 <= u < n and 0.0 <= v < n and self.cells[int(u) * n + int(v)] == 1
+        lo, hi, x0, inv = self.lo, self.hi, self.x0, self.inv
+        return (lo < x < hi and lo < y < hi
+                and self.cells[int((x - x0) * inv) * self.n + int((y - x0) * inv)] == 1)
 
 
 # -- the lockstep engine -----------------------------------------------------------------------
@@ -251,7 +258,7 @@ class Lockstep:
             setattr(self, name, new)
         for i, slot in enumerate(self.slots):
             self._bind(slot, i)
-        self._nets = None
+        self._nets = self._loop = None
 
     def _bind(self, s: _Slot, i: int) -> None:
         s.x = self._S[i, :s.n1]
@@ -572,17 +579,19 @@ class Lockstep:
         obstacle = ep.obstacle_flags
         floor_first = self._floor_first
         grid = self._grid
-        cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
+        cells, gn, gx0, ginv, lo, hi = grid.cells, grid.n, grid.x0, grid.inv, grid.lo, grid.hi
         term = self.spec.terminate_on_collision
         tc = self._common_t()
         ended: list[int] = []
-        for i in act:
-            s = slots[i]
+        loop = self._loop
+        if loop is None:
+            self._loop = loop = [(i, slots[i], slots[i].data, slots[i].cmv, slots[i].wmv,
+                                  slots[i].qmv, slots[i].gains) for i in act]
+        for i, s, d, c, w, q, g in loop:
             v0, v1 = sl[i]
             if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
                 self._fail_row(i)
                 v0 = v1 = 0.0  # rint(0 * max_speed)
-            g = s.gains
             if g is not None:  # motor_commands with this step's motion noise, term by term
                 gl, gr, gw = g[tl[i]]
                 vl = gl * v0
@@ -592,8 +601,6 @@ class Lockstep:
                 v0, v1 = mean - half, mean + half
             if tracing:
                 cmd[i] = v0, v1
-            d = s.data
-            c = s.cmv
             c[0], c[1] = v0, v1
             try:
                 step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
@@ -602,7 +609,6 @@ class Lockstep:
                 s.failed = True
                 ended.append(i)
                 continue
-            w = s.wmv
             if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
                 s.failed, s.fail_at = True, tl[i]
                 ended.append(i)
@@ -610,7 +616,6 @@ class Lockstep:
             if w[5] or s.failed:  # it ends after this step; like the split order, its
                 s.failed = True  # physics and collision test go on until then
                 ended.append(i)
-            q = s.qmv
             try:
                 # the contacts checked below are found at the start of the last substep:
                 # note where the robot is then
@@ -628,9 +633,8 @@ class Lockstep:
                 ended.append(i)
             if s.collided:
                 continue
-            u = (x - gx0) * ginv  # SafeGrid.safe, inline
-            v = (y - gx0) * ginv
-            if 0.0 <= u < gn and 0.0 <= v < gn and cells[int(u) * gn + int(v)] == 1:
+            if (lo < x < hi and lo < y < hi  # SafeGrid.safe, inline
+                    and cells[int((x - gx0) * ginv) * gn + int((y - gx0) * ginv)] == 1):
                 continue
             if not d.ncon:
                 continue
@@ -736,6 +740,7 @@ class Lockstep:
         """Widest network among the active slots: tanh runs over that many columns only."""
         self._width = max((self.slots[i].nn for i in self.active), default=1)
         self._nets = None  # the active slots' (wb, x, a), rebuilt by the next _network
+        self._loop = None  # and their (i, slot, data and views), by the next _step_lagged
 
     def _common_t(self) -> int | None:
         """The step t of every active slot when they all started together (a generation's
