@@ -658,7 +658,9 @@ class Lockstep:
                 self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
         else:
             self._prox = self._prox_mixed(act, t)
-        if tc is not None:
+        if self._latency == 1:
+            pass  # the next network reads self._prox itself (`_observed`)
+        elif tc is not None:
             self._hprox[:, tc % (self._latency + 1)] = self._prox
         else:
             self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
@@ -751,8 +753,10 @@ class Lockstep:
         return self._clock - (next(iter(self._starts)) - self.spec.steps)
 
     def _observed(self) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, 8) proximity and light readings the networks act on: `latency` steps old."""
-        if not self._latency:
+        """(rows, 8) proximity and light readings the networks act on: `latency` steps old.
+        In the lagged order with a latency of 1 these are the last readings computed (those of
+        p(t - 1), or the reset's for t = 0), so no history is kept."""
+        if not self._latency or (self._latency == 1 and self._lagged):
             return self._prox, self._light
         tc = self._common_t()
         if tc is not None:
