@@ -50,9 +50,16 @@ import numpy as np
 try:  # numpy >= 2
     from numpy._core.multiarray import interp as _interp
     from numpy._core.umath import clip as _clip
-except ImportError:  # numpy 1.26
-    from numpy.core.multiarray import interp as _interp
-    from numpy.core.umath import clip as _clip
+except ImportError:
+    try:  # numpy 1.26
+        from numpy.core.multiarray import interp as _interp
+        from numpy.core.umath import clip as _clip
+    except ImportError:  # a numpy that moved them: the public functions (the same numbers)
+        def _interp(x, xp, fp, left=None, right=None):  # type: ignore[misc]
+            return np.interp(x, xp, fp, left=left, right=right)
+
+        def _clip(a, lo, hi, out=None):  # type: ignore[misc]
+            return np.clip(a, lo, hi, out=out)
 # `_interp` and `_clip` are the C functions np.interp and np.clip end in (float64 arrays and
 # scalar bounds: the same call, so the same numbers). Their Python wrappers cost more than the
 # work in the batch readings, whose code and arrays are cold in the cache after a batch's

@@ -226,3 +226,21 @@ def test_ksim_and_measured_cast_their_own_rays():
         assert model.nsensor >= 8 * k
         d = mujoco.MjData(model)
         assert d.sensordata.shape[0] == model.nsensordata
+
+
+def test_the_readings_c_functions_equal_np_interp_and_np_clip():
+    """The batch readings call the C functions behind np.interp and np.clip (issue 13): the
+    same numbers, bit for bit, on the tables, beyond them, at their knots and for -0.0/NaN."""
+    from ens3_mj import sensors
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-5.0, 130.0, 4000), sensors._MEAS_GRID_MM, [-1000.0, np.nan]])
+    for xp, fp, left, right in ((sensors._MEAS_GRID_MM, sensors._MEAS_GRID_R, 0.0, 0.0),
+                                (sensors.PROX_TABLE_MM, sensors.PROX_TABLE_READING, 0.0, None)):
+        want = np.interp(x, xp, fp, left=left, right=right)
+        got = sensors._interp(x, xp, fp, left, right)
+        assert np.array_equal(want.view(np.int64), got.view(np.int64))
+    v = np.concatenate([rng.uniform(-50.0, 1100.0, 4000), [-0.0, 0.0, np.nan, 1023.0, 2e9]])
+    want = np.clip(v, 0.0, sensors.PROX_MAX)
+    got = sensors._clip(v.copy(), 0.0, sensors.PROX_MAX, out=None)
+    assert np.array_equal(want.view(np.int64), got.view(np.int64))
