@@ -15,12 +15,16 @@ is `mj_step1` + `mj_step2`), without computing the kinematics twice. When the ne
 readings at least one step old (`robot.latency_steps` >= 1, the default) and no light is
 sensed, the same C calls run in two calls per robot instead of three (`_step_lagged`).
 
-A model's `opt.disableflags` is toggled around the sensing call, so one MjModel must not be
-stepped from two threads at once (each process and each SimRobot has its own).
+The sensing calls run on a copy of the model with the sensor flag on (`Lockstep._sensing`), so
+each robot's C calls of a control step follow one another in one loop. The start of an episode
+still toggles the model's `opt.disableflags` around its first casts, so one MjModel must not
+be stepped from two threads at once (each process and each SimRobot has its own); options
+changed on `Lockstep.model` after construction do not reach the copy.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
 from collections.abc import Hashable, Sequence
@@ -52,6 +56,10 @@ DEFAULT_SLOTS = 64
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+# np.dot's and np.concatenate's C functions without the __array_function__ dispatch (a third
+# of a per-network call; the dispatcher walks the 64 ray views of a concatenation in Python)
+_dot = getattr(np.dot, "_implementation", np.dot)
+_concat = getattr(np.concatenate, "_implementation", np.concatenate)
 
 
 def compile_model(spec: TaskSpec) -> mujoco.MjModel:
@@ -74,36 +82,47 @@ def network_inputs(spec: TaskSpec, proximity: np.ndarray, light: np.ndarray) -> 
 
 class SafeGrid:
     """Cells of the arena where the robot cannot touch a wall or an obstacle, so the contact
-    list need not be searched: every robot geom lies within `reach` of the robot's root
-    position (bounding spheres from the compiled model) and walls and obstacles are vertical
-    prisms, so a horizontal clearance above reach (plus margins) rules any contact out."""
+    list need not be searched: every robot geom that can take part in a contact lies within
+    `reach` of the robot's root position (bounding spheres from the compiled model) and walls
+    and obstacles are vertical prisms, so a horizontal clearance above reach (plus margins)
+    rules any contact out. A geom with contype and conaffinity 0 and in no explicit pair
+    never collides (MuJoCo's filter), so it does not count: the top plate would add 10 mm."""
 
     CELL = 0.005  # m
 
     def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int) -> None:
         d = mujoco.MjData(model)
         mujoco.mj_forward(model, d)
+        paired = set(model.pair_geom1.tolist()) | set(model.pair_geom2.tolist())
         robot = [g for g in range(model.ngeom)
-                 if model.body_rootid[model.geom_bodyid[g]] == root_body]
+                 if model.body_rootid[model.geom_bodyid[g]] == root_body
+                 and (model.geom_contype[g] or model.geom_conaffinity[g] or g in paired)]
         self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
                          + float(model.geom_rbound[g]) for g in robot)
         margin = 2.0 * float(model.geom_margin.max()) + 1e-3
         half = spec.layout.half
         h = self.CELL
-        self.n = n = int(math.ceil(2 * half / h))
-        self.x0 = -half
+        # the arena's cells and a ring of unsafe cells around them
+        self.n = n = int(math.ceil(2 * half / h)) + 2
+        self.x0 = -half - h
         self.inv = 1.0 / h
         centres = self.x0 + (np.arange(n) + 0.5) * h
         cx, cy = np.meshgrid(centres, centres, indexing="ij")
         clear = spec.layout.clearance_many(np.stack((cx.ravel(), cy.ravel()), axis=1))
-        free = clear > self.reach + h * math.sqrt(0.5) + margin
-        self.cells = bytes(free.astype(np.uint8))  # row-major: cell (ix, iy) at ix * n + iy
+        free = (clear > self.reach + h * math.sqrt(0.5) + margin).reshape(n, n)
+        free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = False
+        self.cells = bytes(free.astype(np.uint8).ravel())  # cell (ix, iy) at ix * n + iy
+        # lo < x < hi and lo < y < hi keeps the cell indices inside the ring: a point there
+        # maps to a safe cell's row or column or a neighbour (rounding; the 1 mm above covers
+        # a neighbour's half-diagonal), never off the grid
+        k = np.flatnonzero(free.any(axis=0) | free.any(axis=1))
+        self.lo, self.hi = ((self.x0 + h * int(k[0]), self.x0 + h * (int(k[-1]) + 1)) if len(k)
+                            else (0.0, 0.0))
 
     def safe(self, x: float, y: float) -> bool:
-        u = (x - self.x0) * self.inv
-        v = (y - self.x0) * self.inv
-        n = self.n
-        return 0.0 <= u < n and 0.0 <= v < n and self.cells[int(u) * n + int(v)] == 1
+        lo, hi, x0, inv = self.lo, self.hi, self.x0, self.inv
+        return (lo < x < hi and lo < y < hi
+                and self.cells[int((x - x0) * inv) * self.n + int((y - x0) * inv)] == 1)
 
 
 # -- the lockstep engine -----------------------------------------------------------------------
@@ -121,7 +140,7 @@ class _Slot:
 
     __slots__ = ("data", "rays", "sites", "xmat", "lamps", "ctrl", "qpos", "warning", "mocap",
                  "job", "wb", "x", "a", "n1", "nn", "collided", "failed", "start_pose", "rec",
-                 "deadline", "cmv", "qmv", "wmv", "fail_at")
+                 "deadline", "cmv", "qmv", "wmv", "fail_at", "gains")
 
     def __init__(self, engine: Lockstep) -> None:
         m, ep = engine.model, engine.episode
@@ -135,6 +154,7 @@ class _Slot:
         self.cmv, self.qmv, self.wmv = (memoryview(d.ctrl), memoryview(d.qpos),
                                         memoryview(self.warning))
         self.fail_at = -1  # the step count a failure found early is reported at
+        self.gains: list | None = None  # per step t, the motion noise's (gL, gR, gw) or None
         self.mocap = d.mocap_pos[ep.lamp_mocap] if ep.lamp_mocap >= 0 else None
         self.job: _Job | None = None
         self.wb = np.zeros((0, 0))
@@ -159,6 +179,11 @@ class Lockstep:
                  slots: int = DEFAULT_SLOTS) -> None:
         self.spec = spec
         self.model = compile_model(spec) if model is None else model
+        # the same model with its sensors on: a sensing step is a call on this copy instead of
+        # toggling the flag around a loop of its own (MjData does not care which of two equal
+        # models steps it; only the sensor flag differs)
+        self._sensing = copy.copy(self.model)
+        self._sensing.opt.disableflags = self.model.opt.disableflags & ~_SENSOR_FLAG
         self.noise = noise
         self.capacity = max(1, int(slots))
         self.episode = ep = Episode(spec, self.model, noise=noise)
@@ -171,6 +196,7 @@ class Lockstep:
         self._tables: dict[int, tuple] = {}  # seed -> start pose and noise gains
         self._motor: dict[int, np.ndarray | None] = {}  # seed -> motion-noise draws
         self._motor_gain: dict[int, np.ndarray | None] = {}  # seed -> (steps, 3) wheel gains
+        self._motor_rows: dict[int, list | None] = {}  # the same as lists, for the lagged loop
         self._latency = ep.latency  # network inputs are this many control steps old
         self._seeds: dict[int, int] = {}  # seed -> active slots running it
         self._width = 1  # widest network (non-input neurons) among the active slots
@@ -231,6 +257,7 @@ class Lockstep:
             setattr(self, name, new)
         for i, slot in enumerate(self.slots):
             self._bind(slot, i)
+        self._nets = self._loop = None
 
     def _bind(self, s: _Slot, i: int) -> None:
         s.x = self._S[i, :s.n1]
@@ -253,6 +280,7 @@ class Lockstep:
                     del self._tables[k]
                     self._motor.pop(k, None)
                     self._motor_gain.pop(k, None)
+                    self._motor_rows.pop(k, None)
             draws = self.episode.draws(episode_seed(seed))
             lv = self.episode.levels
             tables = self.episode.prox_tables(draws)  # the IR model's per-step gain, offset
@@ -262,8 +290,9 @@ class Lockstep:
             self._motor[seed] = mn = draws.motor_noise
             # motor_commands' gains gL, gR, gw of every step, computed once (same expressions)
             lvl = self.episode.motor_level
-            self._motor_gain[seed] = None if mn is None else np.stack(
+            self._motor_gain[seed] = g = None if mn is None else np.stack(
                 (1.0 + lvl * mn[:, 0], 1.0 + lvl * mn[:, 1], 1.0 + 0.5 * lvl * mn[:, 2]), axis=1)
+            self._motor_rows[seed] = None if g is None else g.tolist()  # the same floats
         return self._tables[seed]
 
     # -- feeding -------------------------------------------------------------------------
@@ -342,6 +371,7 @@ class Lockstep:
         self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
         s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
         s.fail_at = -1
+        s.gains = self._motor_rows[job.seed]
         s.deadline = self._clock + self.spec.steps
         self._deadline.setdefault(s.deadline, []).append(i)
         self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
@@ -363,26 +393,13 @@ class Lockstep:
         act = self.active
         if not act:
             return []
+        if self._lagged:
+            return self._step_lagged(act)
         spec, ep, m = self.spec, self.episode, self.model
         slots = self.slots
-        S = self._S
-        # network inputs of the whole batch, then one W @ [1, o] per network (as Network.step)
-        col = 1
-        prox, light = self._observed()
-        for group in spec.inputs:
-            if group == "proximity":
-                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
-            else:
-                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
-                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
-            col += N_SENSORS
-        dot = np.dot
-        for i in act:
-            s = slots[i]
-            dot(s.wb, s.x, out=s.a)
-        w = self._width
+        self._network(act)
         c0 = 1 + self.n_in
-        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+        S = self._S
         # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
         # wheel speeds, lamps
         motors = S[:, c0:c0 + 2]
@@ -398,9 +415,8 @@ class Lockstep:
             tl = self._t.tolist()
             for i in act:
                 slots[i].mocap[:] = self._lamp_table[tl[i]]
-        if self._lagged:
-            return self._step_lagged(act, motors, speeds)
         step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
+        ms = self._sensing
         more = ep.substeps - 1
         obstacle = ep.obstacle_flags
         floor_first = self._floor_first
@@ -411,9 +427,9 @@ class Lockstep:
         for i in act:
             s = slots[i]
             d = s.data
-            c = s.ctrl
+            c = s.cmv
             c[0], c[1] = speeds[i]
-            q = s.qpos
+            q = s.qmv
             try:
                 # the contacts checked below are found at the start of the last substep:
                 # note where the robot is then
@@ -429,41 +445,32 @@ class Lockstep:
             except mujoco.FatalError as exc:
                 log.warning("MuJoCo error in a rollout: %s", exc)
                 s.failed = True
-                continue
-            if s.collided or not d.ncon or safe(x, y):
-                continue
-            con = d.contact
-            # a floor contact has the floor (a plane, the lowest geom type) as geom1
-            if floor_first and not any(con.geom1.tolist()):
-                continue
-            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
-            if s.collided and term:
+            else:
+                if not (s.collided or not d.ncon or safe(x, y)):
+                    con = d.contact
+                    # a floor contact has the floor (a plane, the lowest geom type) as geom1
+                    if not floor_first or any(con.geom1.tolist()):
+                        s.collided = any(obstacle[a] or obstacle[b]
+                                         for a, b in con.geom.tolist())
+                        if s.collided and term:
+                            ended.append(i)
+            # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
+            try:
+                step1(ms, d)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+            # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
+            # checks qpos and qvel right after the integration
+            w = s.wmv
+            if s.failed or w[3] or w[4] or w[5]:
+                s.failed = True
                 ended.append(i)
-        # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
-        opt = m.opt
-        flags = opt.disableflags
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in act:
-                s = slots[i]
-                try:
-                    step1(m, s.data)
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
-                # checks qpos and qvel right after the integration
-                w = s.warning
-                if s.failed or w[3] or w[4] or w[5]:
-                    s.failed = True
-                    ended.append(i)
-        finally:
-            opt.disableflags = flags
         t = self._t
         t += self._on  # idle slots stay at t = 0
         self._clock += 1
         ended += self._deadline.pop(self._clock, ())
-        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        _concat(self._ray_views, out=self._rays.reshape(-1))
         one_seed = len(self._seeds) == 1
         lgain = None
         if one_seed:
@@ -491,6 +498,38 @@ class Lockstep:
             return []
         return self._finish(act, sorted(set(ended)))
 
+    def _network(self, act: list[int]) -> None:
+        """One step of every active network: the batch's inputs, then W @ [1, o] per network
+        (the very product Network.step computes), then tanh of the batch's activations."""
+        S = self._S
+        col = 1
+        prox, light = self._observed()
+        for group in self.spec.inputs:
+            if group == "proximity":
+                np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
+            else:
+                x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
+                np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
+            col += N_SENSORS
+        nets = self._nets
+        if nets is None:
+            slots = self.slots
+            self._nets = nets = [(slots[i].wb, slots[i].x, slots[i].a) for i in act]
+        dot = _dot
+        for wb, x, a in nets:
+            dot(wb, x, a)
+        w = self._width
+        c0 = 1 + self.n_in
+        np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
+
+    def _fail_row(self, i: int) -> None:
+        """Slot `i`'s network gave NaN outputs (e.g. inf - inf in its sums): its rollout fails
+        now, its wheels get 0 (never a NaN control) and it ends after this step."""
+        c0 = 1 + self.n_in
+        self._S[i, c0:c0 + 2] = 0.0
+        self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
+        self.slots[i].failed = True
+
     def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
         """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
         its wheels get 0 (never a NaN control) and it ends after this step."""
@@ -500,9 +539,8 @@ class Lockstep:
                 self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
                 self.slots[i].failed = True
 
-    def _step_lagged(self, act: list[int], motors: np.ndarray, speeds: list
-                     ) -> list[tuple[Hashable, RolloutResult]]:
-        """The physics and sensing of one control step in two MuJoCo calls per robot.
+    def _step_lagged(self, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+        """The network, physics and sensing of one control step in two MuJoCo calls per robot.
 
         The split order of `step` ends a control step with a sensing `mj_step1` at the new
         pose, so that the next network can read it. When the network acts on readings at
@@ -513,53 +551,70 @@ class Lockstep:
         not enter `mj_step1`), so every number is the same (tests/test_evaluator.py against
         the composer task). The readings of p(t) therefore come out of step t, and an episode
         that ends gets the final sensing `mj_step1` of the split order.
+
+        The wheel commands are computed per robot in the physics loop, in Python floats with
+        `motor_commands`' operations in its order (IEEE double arithmetic either way, so the
+        same numbers as the composer's numpy), which saves a dozen numpy calls per step.
         """
-        m, ep, slots = self.model, self.episode, self.slots
+        m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
+        self._network(act)
+        c0 = 1 + self.n_in
+        motors = self._S[:, c0:c0 + 2]
+        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
+        # the commanded wheel speeds of all rows in two numpy calls
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        sl = speed.tolist()
+        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
+        if self._lamp_table:
+            for i in act:
+                slots[i].mocap[:] = self._lamp_table[tl[i]]
+        tracing = self._tracing
+        cmd = self._cmd
         step, step1 = mujoco.mj_step, mujoco.mj_step1
         more = ep.substeps - 1
         xa = ep.qpos_adr
         obstacle = ep.obstacle_flags
         floor_first = self._floor_first
         grid = self._grid
-        cells, gn, gx0, ginv = grid.cells, grid.n, grid.x0, grid.inv
+        cells, gn, gx0, ginv, lo, hi = grid.cells, grid.n, grid.x0, grid.inv, grid.lo, grid.hi
         term = self.spec.terminate_on_collision
-        t = self._t.copy()  # index of this step: its first mj_step1 senses at p(t)
-        tl = t.tolist()
         tc = self._common_t()
         ended: list[int] = []
-        skip: set[int] = set()  # no more physics this step (the split order had ended them)
-        opt = m.opt
-        flags = opt.disableflags
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in act:
-                s = slots[i]
-                c = s.cmv
-                c[0], c[1] = speeds[i]
-                try:
-                    step(m, s.data, 1)  # mj_step1 at p(t) with the casts, then mj_step2
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                    ended.append(i)
-                    skip.add(i)
-                    continue
-                w = s.wmv
-                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
-                    s.failed, s.fail_at = True, tl[i]
-                    ended.append(i)
-                    skip.add(i)
-                elif w[5] or s.failed:  # it ends after this step; like the split order, its
-                    s.failed = True  # physics and collision test go on until then
-                    ended.append(i)
-        finally:
-            opt.disableflags = flags
-        for i in act:
-            if skip and i in skip:
+        loop = self._loop
+        if loop is None:
+            self._loop = loop = [(i, slots[i], slots[i].data, slots[i].cmv, slots[i].wmv,
+                                  slots[i].qmv, slots[i].gains) for i in act]
+        for i, s, d, c, w, q, g in loop:
+            v0, v1 = sl[i]
+            if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
+                self._fail_row(i)
+                v0 = v1 = 0.0  # rint(0 * max_speed)
+            if g is not None:  # motor_commands with this step's motion noise, term by term
+                gl, gr, gw = g[tl[i]]
+                vl = gl * v0
+                vr = gr * v1
+                mean = (vl + vr) * 0.5
+                half = gw * ((vr - vl) * 0.5)
+                v0, v1 = mean - half, mean + half
+            if tracing:
+                cmd[i] = v0, v1
+            c[0], c[1] = v0, v1
+            try:
+                step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                ended.append(i)
                 continue
-            s = slots[i]
-            d = s.data
-            q = s.qmv
+            if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
+                s.failed, s.fail_at = True, tl[i]
+                ended.append(i)
+                continue
+            if w[5] or s.failed:  # it ends after this step; like the split order, its
+                s.failed = True  # physics and collision test go on until then
+                ended.append(i)
             try:
                 # the contacts checked below are found at the start of the last substep:
                 # note where the robot is then
@@ -572,15 +627,13 @@ class Lockstep:
                 s.failed = True
                 ended.append(i)
                 continue
-            w = s.wmv
             if (w[3] or w[4] or w[5]) and not s.failed:
                 s.failed = True
                 ended.append(i)
             if s.collided:
                 continue
-            u = (x - gx0) * ginv  # SafeGrid.safe, inline
-            v = (y - gx0) * ginv
-            if 0.0 <= u < gn and 0.0 <= v < gn and cells[int(u) * gn + int(v)] == 1:
+            if (lo < x < hi and lo < y < hi  # SafeGrid.safe, inline
+                    and cells[int((x - gx0) * ginv) * gn + int((y - gx0) * ginv)] == 1):
                 continue
             if not d.ncon:
                 continue
@@ -591,8 +644,9 @@ class Lockstep:
             s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
             if s.collided and term:
                 ended.append(i)
+        t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
-        np.concatenate(self._ray_views, out=self._rays.reshape(-1))
+        _concat(self._ray_views, out=self._rays.reshape(-1))
         if len(self._seeds) == 1:
             _, gain, offset, _ = self._tables[next(iter(self._seeds))]
             if gain is None:
@@ -603,7 +657,9 @@ class Lockstep:
                 self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
         else:
             self._prox = self._prox_mixed(act, t)
-        if tc is not None:
+        if self._latency == 1:
+            pass  # the next network reads self._prox itself (`_observed`)
+        elif tc is not None:
             self._hprox[:, tc % (self._latency + 1)] = self._prox
         else:
             self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
@@ -623,30 +679,26 @@ class Lockstep:
             return []
         # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
         finish = sorted(set(ended))
-        opt.disableflags = flags & ~_SENSOR_FLAG
-        try:
-            for i in finish:
-                s = slots[i]
-                if s.failed or s.job is None:
-                    continue
-                try:
-                    step1(m, s.data)
-                except mujoco.FatalError as exc:
-                    log.warning("MuJoCo error in a rollout: %s", exc)
-                    s.failed = True
-                    continue
-                w = s.wmv
-                if w[3] or w[4] or w[5]:
-                    s.failed = True
-                elif s.rec is not None:
-                    tn = int(self._t[i])
-                    _, gain, offset, _ = self._tables[s.job.seed]
-                    r = s.rays[None]
-                    last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
-                            else ep.ir.readings(r))
-                    s.rec["proximity"].append(last[0])
-        finally:
-            opt.disableflags = flags
+        for i in finish:
+            s = slots[i]
+            if s.failed or s.job is None:
+                continue
+            try:
+                step1(ms, s.data)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                continue
+            w = s.wmv
+            if w[3] or w[4] or w[5]:
+                s.failed = True
+            elif s.rec is not None:
+                tn = int(self._t[i])
+                _, gain, offset, _ = self._tables[s.job.seed]
+                r = s.rays[None]
+                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                        else ep.ir.readings(r))
+                s.rec["proximity"].append(last[0])
         return self._finish(act, finish)
 
     def _finish(self, act: list[int], finish: list[int]) -> list[tuple[Hashable, RolloutResult]]:
@@ -688,6 +740,8 @@ class Lockstep:
     def _update_width(self) -> None:
         """Widest network among the active slots: tanh runs over that many columns only."""
         self._width = max((self.slots[i].nn for i in self.active), default=1)
+        self._nets = None  # the active slots' (wb, x, a), rebuilt by the next _network
+        self._loop = None  # and their (i, slot, data and views), by the next _step_lagged
 
     def _common_t(self) -> int | None:
         """The step t of every active slot when they all started together (a generation's
@@ -698,8 +752,10 @@ class Lockstep:
         return self._clock - (next(iter(self._starts)) - self.spec.steps)
 
     def _observed(self) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, 8) proximity and light readings the networks act on: `latency` steps old."""
-        if not self._latency:
+        """(rows, 8) proximity and light readings the networks act on: `latency` steps old.
+        In the lagged order with a latency of 1 these are the last readings computed (those of
+        p(t - 1), or the reset's for t = 0), so no history is kept."""
+        if not self._latency or (self._latency == 1 and self._lagged):
             return self._prox, self._light
         tc = self._common_t()
         if tc is not None:
