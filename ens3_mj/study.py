@@ -458,6 +458,9 @@ def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[st
         lines.append(f"| {run.as_posix()} | {plan.generations} | {wall / 60:.2f} | {txt} |")
     if figure:
         lines += ["", f"![study]({figure})"]
+    notes = s.docs / "discussion.md"  # hand-written reading of the numbers, kept across reruns
+    if notes.is_file():
+        lines += ["", notes.read_text().rstrip()]
     atomic_write_text(s.report, "\n".join(lines) + "\n")
     atomic_write_text(s.report.with_suffix(".json"), json.dumps(
         {"scale": scale_name, "measure": m, "summary": summary, "rows": rows,

@@ -63,6 +63,11 @@ def test_tiny_study_writes_the_run_folders_numbers_and_reuses_finished_runs(tmp_
     assert main(args) == 0
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     assert json.loads((tmp_path / "STUDY.json").read_text())["rows"] == data["rows"]
+    # the hand-written reading of the numbers (docs/discussion.md) is kept across reruns
+    assert "## What the study says" not in text
+    (tmp_path / "docs" / "discussion.md").write_text("## What the study says\n\nnotes\n")
+    assert main(args) == 0
+    assert (tmp_path / "STUDY.md").read_text().endswith("## What the study says\n\nnotes\n")
     # a folder evolved with another config is not silently reused
     (tmp_path / "grid2.yaml").write_text(GRID.replace("generations: 3, population: 4",
                                                       "generations: 3, population: 5"))
