@@ -44,7 +44,7 @@ from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .evaluator import Rollout
 from .figures import fig_network, fig_paths, fig_performance
-from .rundir import RunDir
+from .rundir import RunDir, run_name
 
 FULL = {"obstacle": {"generations": 200}, "light": {"generations": 50}}
 QUICK = {"obstacle": {"generations": 12, "population": 16, "steps": 600},
@@ -95,7 +95,7 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
 
 
 def run_dir(s: Settings, task: str, seed: int) -> Path:
-    return s.runs / f"{task}-seed{seed}"
+    return s.runs / run_name(task, seed)
 
 
 def run_wall_seconds(run: Path) -> float:

@@ -47,6 +47,12 @@ CHECKPOINT_VERSION = 1
 TIMING_COLUMNS = ["generation", "wall_s", "evals_per_s"]
 
 
+def run_name(name: str, seed: int) -> str:
+    """The folder name of one seed's run, `<name>-seed<seed>`: evolve's default out=, reproduce's
+    runs and study's cells all build it here, so that a reader finds the run the writer made."""
+    return f"{name}-seed{seed}"
+
+
 @dataclass(frozen=True)
 class HistoryRow:
     """One line of history.csv: what a generation gave, in the file's column order."""

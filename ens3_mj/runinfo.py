@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .rundir import RunDir
+from .rundir import RunDir, run_name
 
 # keys whose value is shown in the first line of a run, in this order
 HEADLINE_KEYS = ("task", "seed", "population", "generations", "steps", "workers")
@@ -32,7 +32,7 @@ def default_out(task: str, seed: int, root: str | os.PathLike[str] = "runs") -> 
     A default folder is never reused: a second run (with other overrides or the same) gets a
     new name, so no run continues or overwrites another silently; resume= names a run.
     """
-    base = Path(root) / f"{task}-seed{seed}"
+    base = Path(root) / run_name(task, seed)
     if not base.exists():
         return base
     n = 2

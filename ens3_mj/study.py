@@ -33,7 +33,7 @@ from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .paths import tasks_dir
-from .rundir import RunDir
+from .rundir import RunDir, run_name
 
 EXPERIMENTS = ("obstacle", "light")
 CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
@@ -174,7 +174,7 @@ def plans(grid: dict[str, Any], s: Settings) -> list[Plan]:
             gens = int(evo.get("generations", defaults[task]["generations"]))
             for seed in range(seeds):
                 out.append(Plan(name, exp, task, seed, [f"seed={seed}", *over],
-                                s.runs / name / f"{exp}-seed{seed}", gens))
+                                s.runs / name / run_name(exp, seed), gens))
     return out
 
 
