@@ -1,25 +1,17 @@
-"""`python -m ens3_mj.reproduce [seeds=3] [claims=1,2] [runs=DIR] [quick=false] [evolve_steps=N]`
-
-Runs the paper's experiments (or reuses finished run directories under `runs=`), measures each
-claim of the paper with a number over every seed, and writes REPRODUCTION.md and the figures
-(docs/repro/*.png). `quick=true` runs a small version of everything (pipeline check only: its
-numbers say nothing about the paper) into runs=runs/repro-quick and REPRODUCTION-quick.md.
-"""
+"""The claims of the paper as a registry of (number, title, needs, measure): each measure
+re-runs the runs' genomes and returns {rows, passed, metric, ...} for the report."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import statistics
-import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .analysis import (
+from ..analysis import (
     REFERENCE_NAMES,
     ablate,
     bistable_elements,
@@ -38,82 +30,11 @@ from .analysis import (
     turning_radius,
     without_lamps,
 )
-from .cli import Key, dataclass_keys, key_table, parse_keys, print_help, settings_of, wants_help
-from .config import TaskSpec, load_spec
-from .ens3.genome import Genome, atomic_write_text
-from .errors import UserError, run_cli
-from .evaluator import Rollout
-from .figures import fig_network, fig_paths, fig_performance
-from .rundir import RunDir, run_name
-
-FULL = {"obstacle": {"generations": 200}, "light": {"generations": 50}}
-QUICK = {"obstacle": {"generations": 12, "population": 16, "steps": 600},
-         "light": {"generations": 8, "population": 16, "steps": 600}}
-
-
-@dataclasses.dataclass
-class Settings:
-    seeds: int = 3
-    claims: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
-    runs: Path = Path("runs/repro")
-    quick: bool = False
-    workers: int = 0
-    docs: Path = Path("docs/repro")
-    report: Path = Path("REPRODUCTION.md")
-    evolve_steps: int = 0  # steps per evaluation during evolution; 0 = the paper's 5000
-
-
-    @property
-    def scale(self) -> dict[str, dict[str, int]]:
-        return QUICK if self.quick else FULL
-
-    def steps(self, task: str) -> int:
-        return self.scale[task].get("steps", 5000)
-
-    def starts(self, n: int) -> int:
-        return max(2, n // 4) if self.quick else n
-
-
-def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
-    """The finished run directory of `task` and `seed` (evolving or resuming it if needed)."""
-    from .evolve import run as evolve
-
-    out = run_dir(s, task, seed)
-    gens = s.scale[task]["generations"]
-    rd = RunDir(out)
-    if rd.history_file.is_file() and len(rd.history_rows()) >= gens:
-        return out, run_wall_seconds(out)
-    if rd.checkpoint.is_file():
-        evolve(resume=out, overrides=[f"workers={s.workers}"])
-    else:
-        extra = [f"{k}={v}" for k, v in s.scale[task].items()]
-        if s.evolve_steps:
-            extra.append(f"steps={s.evolve_steps}")
-        evolve(task, [f"seed={seed}", f"out={out}", f"workers={s.workers}",
-                      "log.replay_every=10", *extra])
-    return out, run_wall_seconds(out)
-
-
-def run_dir(s: Settings, task: str, seed: int) -> Path:
-    return s.runs / run_name(task, seed)
-
-
-def run_wall_seconds(run: Path) -> float:
-    """Evolution wall time of a run directory (its timing.csv; resumed parts add up)."""
-    return RunDir(run).wall_seconds()
-
-
-def gen_genome(run: Path, generation: int) -> tuple[int, Genome]:
-    """Best genome of `generation` (counted from 0, as in history.csv), or of the last
-    generation when the run is shorter."""
-    rd = RunDir(run)
-    g = min(generation, rd.generations()[-1])
-    return g, rd.genome(g)
-
-
-def run_steps(run: Path) -> int:
-    """Control steps per evaluation the run was evolved with (its config.yaml)."""
-    return int(RunDir(run).saved_config()["steps"])
+from ..config import TaskSpec, load_spec
+from ..ens3.genome import Genome
+from ..evaluator import Rollout
+from ..rundir import RunDir
+from .runs import Settings, gen_genome, light_best, run_steps
 
 
 def spec_steps(task: str, steps: int) -> TaskSpec:
@@ -128,13 +49,6 @@ def median(xs: list[float]) -> float:
     xs = [x for x in xs if x == x]
     return float(statistics.median(xs)) if xs else float("nan")
 
-
-def fmt(x: Any, nd: int = 2) -> str:
-    if x is None:
-        return ""
-    if isinstance(x, float):
-        return f"{x:.{nd}f}"
-    return str(x)
 
 
 # -- the claims ------------------------------------------------------------------------------
@@ -254,9 +168,6 @@ def claim_3(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
             "metric": "last best in obstacle_test: mean F1 and collisions (no threshold)"}
 
 
-def _light_best(run: Path, s: Settings) -> tuple[int, Genome]:
-    return gen_genome(run, s.scale["light"]["generations"] - 1)
-
 
 def claim_4(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     """Light seeking: reach and stay (one lamp), closest front lamp (two), follow (moving)."""
@@ -264,7 +175,7 @@ def claim_4(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     steps = s.steps("light")
     rows = []
     for run in runs:
-        g, genome = _light_best(run, s)
+        g, genome = light_best(run, s)
         one = lamp_approach(genome, spec_steps("light", steps), s.starts(20), seed=2000)
         two = lamp_approach(genome, spec_steps("light_two", steps), s.starts(20), seed=3000)
         mov = lamp_approach(genome, spec_steps("light_moving", steps), s.starts(5), seed=4000)
@@ -312,7 +223,7 @@ def claim_5(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     dark = without_lamps(spec_steps("light", steps))
     rows = []
     for run in runs:
-        _, genome = _light_best(run, s)
+        _, genome = light_best(run, s)
         cut = ablate(genome, "proximity")
         r_dark = median([turning_radius(r.trace["pose"])
                          for r in evaluate_starts(genome, dark, 3, 5000)])
@@ -338,7 +249,7 @@ def claim_6(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     for task in ("obstacle", "light"):
         for run in runs[task]:
             g, genome = (gen_genome(run, 10 if s.quick else 150) if task == "obstacle"
-                         else _light_best(run, s))
+                         else light_best(run, s))
             els = bistable_elements(genome)
             hist = element_history(run)
             spec = spec_steps(task, s.steps(task))
@@ -378,7 +289,7 @@ def claim_7(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     twin = "default"
     for task in ("light", "obstacle"):
         for run in runs[task]:
-            g, _ = _light_best(run, s) if task == "light" else gen_genome(run, 10**9)
+            g, _ = light_best(run, s) if task == "light" else gen_genome(run, 10**9)
             t = transfer_starts(RunDir(run).genome_file(g), task, range(7, 7 + n), duration)
             twin = t.twin
             lo, hi = t.spread
@@ -428,179 +339,3 @@ CLAIMS: dict[int, Claim] = {c.number: c for c in (
     Claim(6, "Evolved networks are small; hysteresis", ("obstacle", "light"), claim_6),
     Claim(7, "Transfer to the (virtual) robot", ("obstacle", "light"), claim_7),
 )}
-
-
-# -- report ----------------------------------------------------------------------------------
-
-def table(rows: list[dict[str, Any]]) -> str:
-    if not rows:
-        return ""
-    keys = list(dict.fromkeys(k for r in rows for k in r))  # every row's columns, in order
-    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    out += ["| " + " | ".join(fmt(r.get(k)) for k in keys) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def fig_coverage(result: dict[str, Any], path: Path) -> None:
-    """Fig. 6: coverage over steps (median over fresh starts) of the last bests, the
-    references and the near-ideal sweep."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = result["curve_steps"]
-    for name, ys in result["curves"].items():
-        style = {"ideal sweep": dict(color="black", ls="--", lw=2)}.get(
-            name, dict(lw=2, ls=":") if name in REFERENCE_NAMES else dict(lw=1))
-        ax.plot(x, ys, label=name, **style)
-    ax.axhline(0.8, color="grey", lw=0.8)
-    ax.set(xlabel="control steps", ylabel="coverage of the free 5 cm cells", ylim=(0, 1.02),
-           title="Fig. 6: coverage from fresh starts (claim 1)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-
-
-def figures(obstacle: list[Path], light: list[Path], s: Settings) -> list[str]:
-    s.docs.mkdir(parents=True, exist_ok=True)
-    made = []
-    fig_performance(obstacle, "Fig. 1: obstacle avoidance, best F1 per generation",
-                    s.docs / "fig1_obstacle.png", 2 * run_steps(obstacle[0]))
-    fig_performance(light, "Light seeking, best F2 per generation", s.docs / "fig1_light.png")
-    made += ["fig1_obstacle.png", "fig1_light.png"]
-    g, genome = gen_genome(obstacle[0], 10 if s.quick else 150)
-    fig_network(genome, f"Fig. 2: best obstacle network, generation {g}", s.docs / "fig2.png")
-    spec = spec_steps("obstacle", min(s.steps("obstacle"), 2000))
-    _, last = gen_genome(obstacle[0], 10**9)
-    fig_paths(spec, [r.trace["pose"] for r in evaluate_starts(last, spec, 3, 7000)],
-              "Fig. 3: obstacle avoider paths (3 starts, 2000 steps)", s.docs / "fig3.png")
-    g, lg = _light_best(light[0], s)
-    fig_network(lg, f"Fig. 4: best light-seeking network, generation {g}", s.docs / "fig4.png")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
-    for ax, task in zip(axes, ("light", "light_two"), strict=True):
-        sp = spec_steps(task, min(s.steps("light"), 1500))
-        fig_paths(sp, [a.path for a in lamp_approach(lg, sp, 6, seed=8000)],
-                  f"Fig. 5: {task} (6 starts)", ax=ax)
-    fig.tight_layout()
-    fig.savefig(s.docs / "fig5.png", dpi=110)
-    made += ["fig2.png", "fig3.png", "fig4.png", "fig5.png"]
-    return made
-
-
-def coverage_figure(results: dict[int, dict], s: Settings) -> list[str]:
-    if "curves" not in results.get(1, {}):
-        return []
-    fig_coverage(results[1], s.docs / "fig6.png")
-    return ["fig6.png"]
-
-
-def write_report(s: Settings, results: dict[int, dict], timings: dict[str, float],
-                 made: list[str]) -> None:
-    lines = ["# Reproduction report" + (" (QUICK pipeline check, not a result)" if s.quick
-                                          else ""), "",
-             f"Generated by `python -m ens3_mj.reproduce` on {time.strftime('%Y-%m-%d')} from "
-             f"the run directories under `{s.runs}` ({s.seeds} seeds per experiment).", ""]
-    if s.evolve_steps:
-        lines += [f"**Reduced scale:** evolution evaluated each individual for {s.evolve_steps} "
-                  "steps instead of the paper's 5000 (population and generations as in the "
-                  "paper); the behaviour metrics below use the steps they state.", ""]
-    if timings:
-        lines += ["Evolution wall time of each run (sum of its timing.csv; workers=2 unless the "
-                  "run's config.yaml says otherwise):", ""]
-        lines += [f"- {k}: {v / 60:.1f} min" for k, v in timings.items() if v == v]
-        lines.append("")
-    for c in sorted(results):
-        r = results[c]
-        if c not in s.claims:
-            r = {**r, "metric": r["metric"] + " (measured by an earlier call)"}
-        verdict = {True: "**holds**", False: "**does not hold**", None: "measured"}[r["passed"]]
-        lines += [f"## Claim {c}: {CLAIMS[c].title} — {verdict}", "", f"Metric: {r['metric']}.", "",
-                  table(r["rows"]), ""]
-    lines += ["## Figures", ""] + [f"![{m}]({s.docs.as_posix()}/{m})" for m in made]
-    notes = s.docs / "discussion.md"  # hand-written reading of the numbers, kept across reruns
-    if notes.is_file():
-        lines += ["", notes.read_text().rstrip()]
-    atomic_write_text(s.report, "\n".join(lines) + "\n")
-    atomic_write_text(s.docs / "results.json", json.dumps(results, indent=1, default=str))
-
-
-KEYS = dataclass_keys(
-    Settings,
-    Key("seeds", int, help="seeds per experiment", lo=1),
-    Key("claims", int, help="claims to measure, comma-separated", many=True,
-        choices=tuple(CLAIMS)),
-    Key("runs", Path, help="folder of the run folders (TASK-seedS); finished ones are reused",
-        shown="runs/repro, quick: runs/repro-quick"),
-    Key("quick", bool, help="a small version of everything (a pipeline check, not a result)"),
-    Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
-    Key("docs", Path, help="folder of the figures and results.json",
-        shown="docs/repro, quick: runs/repro-quick/docs"),
-    Key("report", Path, help="the report", shown="REPRODUCTION.md, quick: REPRODUCTION-quick.md"),
-    Key("evolve_steps", int, help="steps per evaluation during evolution (0 = the paper's 5000)",
-        lo=0),
-)
-
-
-def parse(argv: list[str]) -> Settings:
-    args = parse_keys(argv, KEYS)
-    s = settings_of(Settings, args)
-    s.claims = tuple(s.claims)
-    if s.quick and "runs" not in args.given:
-        s.runs = Path("runs/repro-quick")
-    if s.quick and "report" not in args.given:
-        s.report = Path("REPRODUCTION-quick.md")
-        s.docs = Path("runs/repro-quick/docs") if "docs" not in args.given else s.docs
-    return s
-
-
-def main(argv: list[str]) -> int:
-    if wants_help(argv):
-        return print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), "obstacle", heading=(
-            "Each experiment runs with its task's defaults (tasks/obstacle.yaml, "
-            "tasks/light.yaml; see python -m ens3_mj.evolve task=light --help):"))
-    s = parse(argv)
-    timings: dict[str, float] = {}
-    runs: dict[str, list[Path]] = {"obstacle": [], "light": []}
-    needed = {t for c in s.claims for t in CLAIMS[c].needs}
-    for seed in range(s.seeds):
-        for task in ("obstacle", "light"):
-            if task in needed:
-                run, t = ensure_run(task, seed, s)
-                runs[task].append(run)
-                timings[f"{task} seed {seed}"] = t
-    results: dict[int, dict] = {}
-    cached = s.docs / "results.json"
-    names = {t: [run_dir(s, t, k).as_posix() for k in range(s.seeds)]
-             for t in ("obstacle", "light")}
-    used = {c: [p for t in claim.needs for p in names[t]] for c, claim in CLAIMS.items()}
-    if cached.is_file():  # claims measured by an earlier call on the same runs are kept
-        try:
-            earlier = json.loads(cached.read_text())
-        except json.JSONDecodeError:
-            raise UserError(f"{cached} is not valid JSON; delete it and measure every claim "
-                            "again (claims=1,2,3,4,5,6,7)") from None
-        for k, v in earlier.items():
-            if int(k) in CLAIMS and v.get("runs") == used[int(k)]:
-                results[int(k)] = v
-            elif int(k) not in s.claims:
-                print(f"claim {k}: measured on other runs earlier; left out (add it to claims=)",
-                      file=sys.stderr)
-    for c in s.claims:
-        t0 = time.perf_counter()
-        results[c] = {**CLAIMS[c].measure(runs, s), "runs": used[c]}
-        print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr)
-    s.docs.mkdir(parents=True, exist_ok=True)
-    made = figures(runs["obstacle"], runs["light"], s) if runs["obstacle"] and runs["light"] \
-        else []
-    made += coverage_figure(results, s)
-    if not made:
-        made = sorted(p.name for p in s.docs.glob("fig*.png"))
-    write_report(s, results, timings, made)
-    print(f"wrote {s.report}", file=sys.stderr)
-    return 0
-
-
-if __name__ == "__main__":
-    run_cli(main)
