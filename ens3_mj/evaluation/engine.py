@@ -14,6 +14,9 @@ Per control step and episode, the C work is `mj_step2` + `mj_step(substeps - 1)`
 is `mj_step1` + `mj_step2`), without computing the kinematics twice. When the network acts on
 readings at least one step old (`robot.latency_steps` >= 1, the default) and no light is
 sensed, the same C calls run in two calls per robot instead of three (`_step_lagged`).
+The two step orders live in their own modules, as mixins of `Lockstep`: split.py
+(`_step_split`) and lagged.py (`_step_lagged`); this module holds the slots, the batch
+arrays, the feeding and the results.
 
 The sensing calls run on a copy of the model with the sensor flag on (`Lockstep._sensing`), so
 each robot's C calls of a control step follow one another in one loop. The start of an episode
@@ -36,7 +39,7 @@ import numpy as np
 from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
-from ..episode import Episode, episode_seed, motor_commands, step_reward
+from ..episode import Episode, episode_seed
 from ..sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
@@ -46,7 +49,10 @@ from ..sensors import (
     scale_light,
     scale_proximity,
 )
-from .results import RolloutResult, log, worst_fitness
+from ._cfuncs import _dot
+from .lagged import LaggedOrder
+from .results import RolloutResult, worst_fitness
+from .split import SplitOrder
 
 #: Episodes stepped together in one process. Larger batches spread the fixed cost of each
 #: numpy call over more episodes; see BENCHMARKS.md for the measurement behind the value.
@@ -56,10 +62,6 @@ DEFAULT_SLOTS = 64
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-# np.dot's and np.concatenate's C functions without the __array_function__ dispatch (a third
-# of a per-network call; the dispatcher walks the 64 ray views of a concatenation in Python)
-_dot = getattr(np.dot, "_implementation", np.dot)
-_concat = getattr(np.concatenate, "_implementation", np.concatenate)
 
 
 def compile_model(spec: TaskSpec) -> mujoco.MjModel:
@@ -167,7 +169,7 @@ class _Slot:
         self.deadline = 0
 
 
-class Lockstep:
+class Lockstep(SplitOrder, LaggedOrder):
     """Roll out many genomes on one compiled model, `slots` episodes stepped together.
 
     `run(genomes, seed)` evaluates a list; `submit` + `step` feed it incrementally (the pool
@@ -395,108 +397,7 @@ class Lockstep:
             return []
         if self._lagged:
             return self._step_lagged(act)
-        spec, ep, m = self.spec, self.episode, self.model
-        slots = self.slots
-        self._network(act)
-        c0 = 1 + self.n_in
-        S = self._S
-        # act: motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity),
-        # wheel speeds, lamps
-        motors = S[:, c0:c0 + 2]
-        if not np.isfinite(motors).all():  # all rows: idle ones hold finite leftovers
-            self._fail_non_finite(act, motors)
-        speed = motors * ep.max_speed
-        if ep.quantize:
-            np.rint(speed, out=speed)
-        speed = self._motion_noise(act, speed)
-        self._cmd = speed
-        speeds = speed.tolist()
-        if self._lamp_table:
-            tl = self._t.tolist()
-            for i in act:
-                slots[i].mocap[:] = self._lamp_table[tl[i]]
-        step2, step, step1 = mujoco.mj_step2, mujoco.mj_step, mujoco.mj_step1
-        ms = self._sensing
-        more = ep.substeps - 1
-        obstacle = ep.obstacle_flags
-        floor_first = self._floor_first
-        safe = self._grid.safe
-        xa = ep.qpos_adr
-        ended: list[int] = []
-        term = spec.terminate_on_collision
-        for i in act:
-            s = slots[i]
-            d = s.data
-            c = s.cmv
-            c[0], c[1] = speeds[i]
-            q = s.qmv
-            try:
-                # the contacts checked below are found at the start of the last substep:
-                # note where the robot is then
-                if more:
-                    step2(m, d)
-                    if more > 1:
-                        step(m, d, more - 1)
-                    x, y = q[xa], q[xa + 1]
-                    step(m, d, 1)
-                else:
-                    x, y = q[xa], q[xa + 1]
-                    step2(m, d)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-            else:
-                if not (s.collided or not d.ncon or safe(x, y)):
-                    con = d.contact
-                    # a floor contact has the floor (a plane, the lowest geom type) as geom1
-                    if not floor_first or any(con.geom1.tolist()):
-                        s.collided = any(obstacle[a] or obstacle[b]
-                                         for a, b in con.geom.tolist())
-                        if s.collided and term:
-                            ended.append(i)
-            # sense: kinematics, collisions and rangefinders at the new pose, in one mj_step1
-            try:
-                step1(ms, d)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-            # NaN/huge qpos, qvel or qacc: MuJoCo warns (and resets the data); mj_step1
-            # checks qpos and qvel right after the integration
-            w = s.wmv
-            if s.failed or w[3] or w[4] or w[5]:
-                s.failed = True
-                ended.append(i)
-        t = self._t
-        t += self._on  # idle slots stay at t = 0
-        self._clock += 1
-        ended += self._deadline.pop(self._clock, ())
-        _concat(self._ray_views, out=self._rays.reshape(-1))
-        one_seed = len(self._seeds) == 1
-        lgain = None
-        if one_seed:
-            _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
-            if gain is not None:
-                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
-            else:
-                self._prox = ep.ir.readings(self._rays)
-        else:  # mixed seeds (incremental feeding): per-slot gains
-            self._prox = self._prox_mixed(act)
-        if self.sense_light:
-            self._sense_light(act, lgain)
-        if self._latency:
-            rows = np.arange(len(self.slots))
-            k = t % (self._latency + 1)
-            self._hprox[rows, k] = self._prox
-            self._hlight[rows, k] = self._light
-        reward = step_reward(ep.light_task, ep.weights, motors, self._light)
-        self._fitness += reward
-        if self._tracing:
-            for i in act:
-                if slots[i].rec is not None:
-                    self._record(slots[i], i, motors[i], reward[i])
-        if not ended:
-            return []
-        return self._finish(act, sorted(set(ended)))
+        return self._step_split(act)
 
     def _network(self, act: list[int]) -> None:
         """One step of every active network: the batch's inputs, then W @ [1, o] per network
@@ -521,185 +422,6 @@ class Lockstep:
         w = self._width
         c0 = 1 + self.n_in
         np.tanh(self._A[:, :w], out=S[:, c0:c0 + w])
-
-    def _fail_row(self, i: int) -> None:
-        """Slot `i`'s network gave NaN outputs (e.g. inf - inf in its sums): its rollout fails
-        now, its wheels get 0 (never a NaN control) and it ends after this step."""
-        c0 = 1 + self.n_in
-        self._S[i, c0:c0 + 2] = 0.0
-        self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
-        self.slots[i].failed = True
-
-    def _fail_non_finite(self, act: list[int], motors: np.ndarray) -> None:
-        """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
-        its wheels get 0 (never a NaN control) and it ends after this step."""
-        for i in act:
-            if not np.isfinite(motors[i]).all():
-                motors[i] = 0.0
-                self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
-                self.slots[i].failed = True
-
-    def _step_lagged(self, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
-        """The network, physics and sensing of one control step in two MuJoCo calls per robot.
-
-        The split order of `step` ends a control step with a sensing `mj_step1` at the new
-        pose, so that the next network can read it. When the network acts on readings at
-        least one step old, the sensing can wait for the next control step's first physics
-        step: `mj_step` with sensors on (its `mj_step1` at p(t) casts the rays there) and then
-        the remaining substeps with sensors off. The C calls, their order and the state they
-        see are the same as the split order's; only the Python in between moved (ctrl does
-        not enter `mj_step1`), so every number is the same (tests/test_evaluator.py against
-        the composer task). The readings of p(t) therefore come out of step t, and an episode
-        that ends gets the final sensing `mj_step1` of the split order.
-
-        The wheel commands are computed per robot in the physics loop, in Python floats with
-        `motor_commands`' operations in its order (IEEE double arithmetic either way, so the
-        same numbers as the composer's numpy), which saves a dozen numpy calls per step.
-        """
-        m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
-        self._network(act)
-        c0 = 1 + self.n_in
-        motors = self._S[:, c0:c0 + 2]
-        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
-        # the commanded wheel speeds of all rows in two numpy calls
-        speed = motors * ep.max_speed
-        if ep.quantize:
-            np.rint(speed, out=speed)
-        sl = speed.tolist()
-        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
-        if self._lamp_table:
-            for i in act:
-                slots[i].mocap[:] = self._lamp_table[tl[i]]
-        tracing = self._tracing
-        cmd = self._cmd
-        step, step1 = mujoco.mj_step, mujoco.mj_step1
-        more = ep.substeps - 1
-        xa = ep.qpos_adr
-        obstacle = ep.obstacle_flags
-        floor_first = self._floor_first
-        grid = self._grid
-        cells, gn, gx0, ginv, lo, hi = grid.cells, grid.n, grid.x0, grid.inv, grid.lo, grid.hi
-        term = self.spec.terminate_on_collision
-        tc = self._common_t()
-        ended: list[int] = []
-        loop = self._loop
-        if loop is None:
-            self._loop = loop = [(i, slots[i], slots[i].data, slots[i].cmv, slots[i].wmv,
-                                  slots[i].qmv, slots[i].gains) for i in act]
-        for i, s, d, c, w, q, g in loop:
-            v0, v1 = sl[i]
-            if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
-                self._fail_row(i)
-                v0 = v1 = 0.0  # rint(0 * max_speed)
-            if g is not None:  # motor_commands with this step's motion noise, term by term
-                gl, gr, gw = g[tl[i]]
-                vl = gl * v0
-                vr = gr * v1
-                mean = (vl + vr) * 0.5
-                half = gw * ((vr - vl) * 0.5)
-                v0, v1 = mean - half, mean + half
-            if tracing:
-                cmd[i] = v0, v1
-            c[0], c[1] = v0, v1
-            try:
-                step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-                ended.append(i)
-                continue
-            if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
-                s.failed, s.fail_at = True, tl[i]
-                ended.append(i)
-                continue
-            if w[5] or s.failed:  # it ends after this step; like the split order, its
-                s.failed = True  # physics and collision test go on until then
-                ended.append(i)
-            try:
-                # the contacts checked below are found at the start of the last substep:
-                # note where the robot is then
-                if more > 1:
-                    step(m, d, more - 1)
-                x, y = q[xa], q[xa + 1]
-                step(m, d, 1)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-                ended.append(i)
-                continue
-            if (w[3] or w[4] or w[5]) and not s.failed:
-                s.failed = True
-                ended.append(i)
-            if s.collided:
-                continue
-            if (lo < x < hi and lo < y < hi  # SafeGrid.safe, inline
-                    and cells[int((x - gx0) * ginv) * gn + int((y - gx0) * ginv)] == 1):
-                continue
-            if not d.ncon:
-                continue
-            con = d.contact
-            # a floor contact has the floor (a plane, the lowest geom type) as geom1
-            if floor_first and not any(con.geom1.tolist()):
-                continue
-            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
-            if s.collided and term:
-                ended.append(i)
-        t = self._t  # (still this step's t: it advances below)
-        # the readings of p(t), from the casts of this step's first mj_step1
-        _concat(self._ray_views, out=self._rays.reshape(-1))
-        if len(self._seeds) == 1:
-            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
-            if gain is None:
-                self._prox = ep.ir.readings(self._rays)
-            elif tc is not None:  # one row of gains for all (broadcast: the same products)
-                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
-            else:
-                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
-        else:
-            self._prox = self._prox_mixed(act, t)
-        if self._latency == 1:
-            pass  # the next network reads self._prox itself (`_observed`)
-        elif tc is not None:
-            self._hprox[:, tc % (self._latency + 1)] = self._prox
-        else:
-            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
-        self._t += self._on  # idle slots stay at t = 0
-        self._clock += 1
-        ended += self._deadline.pop(self._clock, ())
-        reward = step_reward(False, ep.weights, motors, self._light)
-        self._fitness += reward
-        if self._tracing:
-            for i in act:
-                s = slots[i]
-                if s.rec is not None:
-                    if tl[i]:  # p(0)'s readings came with the reset
-                        s.rec["proximity"].append(self._prox[i].copy())
-                    self._record(s, i, motors[i], reward[i], prox=False)
-        if not ended:
-            return []
-        # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
-        finish = sorted(set(ended))
-        for i in finish:
-            s = slots[i]
-            if s.failed or s.job is None:
-                continue
-            try:
-                step1(ms, s.data)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-                continue
-            w = s.wmv
-            if w[3] or w[4] or w[5]:
-                s.failed = True
-            elif s.rec is not None:
-                tn = int(self._t[i])
-                _, gain, offset, _ = self._tables[s.job.seed]
-                r = s.rays[None]
-                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
-                        else ep.ir.readings(r))
-                s.rec["proximity"].append(last[0])
-        return self._finish(act, finish)
 
     def _finish(self, act: list[int], finish: list[int]) -> list[tuple[Hashable, RolloutResult]]:
         """The results of the slots `finish` (sorted) whose episodes ended this step; their
@@ -765,30 +487,6 @@ class Lockstep:
         k = (self._t - self._latency) % (self._latency + 1)
         return self._hprox[rows, k], self._hlight[rows, k]
 
-    def _motion_noise(self, act: list[int], speed: np.ndarray) -> np.ndarray:
-        """The commanded speeds (rows, 2) with each slot's motion noise of its step t."""
-        if len(self._seeds) == 1:  # one seed: its gains of every slot's step t in one take
-            gains = self._motor_gain[next(iter(self._seeds))]
-            if gains is None:
-                return speed
-            tc = self._common_t()
-            g = (gains[tc] if tc is not None
-                 else gains[np.minimum(self._t, len(gains) - 1)].T)  # (idle slots: t = 0)
-            vl = g[0] * speed[:, 0]  # motor_commands, term by term
-            vr = g[1] * speed[:, 1]
-            mean = (vl + vr) * 0.5
-            half = g[2] * ((vr - vl) * 0.5)
-            return np.stack((mean - half, mean + half), axis=-1)
-        tables = [self._motor.get(self.slots[i].job.seed) for i in act]
-        if all(tb is None for tb in tables):
-            return speed
-        noise = np.zeros((speed.shape[0], 3))
-        tl = self._t.tolist()
-        for i, tb in zip(act, tables, strict=True):
-            if tb is not None:
-                noise[i] = tb[tl[i]]
-        return motor_commands(speed, noise, self.episode.motor_level)
-
     def _prox_mixed(self, act: list[int], t: np.ndarray | None = None) -> np.ndarray:
         readings = self.episode.ir.readings
         out = readings(self._rays)
@@ -798,24 +496,6 @@ class Lockstep:
             if gain is not None:
                 out[i] = readings(self._rays[i:i + 1], gain[tl[i]][None], offset[tl[i]][None])[0]
         return out
-
-    def _sense_light(self, act: list[int], lgain: np.ndarray | None) -> None:
-        slots = self.slots
-        sub = [slots[i] for i in act]
-        k = len(sub)
-        sites = np.concatenate([s.sites for s in sub]).reshape(k, -1, 3)
-        xmat = np.concatenate([s.xmat for s in sub]).reshape(k, -1, 9)
-        lamps = np.concatenate([s.lamps for s in sub]).reshape(k, -1, 3)
-        gain = None
-        if self.noise:
-            if lgain is not None:  # one seed for all
-                gain = lgain[self._t[act]]
-            else:
-                tl = self._t.tolist()
-                gain = np.stack([self._tables[s.job.seed][3][tl[i]]
-                                 for i, s in zip(act, sub, strict=True)])
-        self._light[act] = self.episode.sensors.light_batch([s.data for s in sub], sites, xmat,
-                                                            lamps, gain)
 
     def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float,
                 prox: bool = True) -> None:
