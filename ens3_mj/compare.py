@@ -197,7 +197,6 @@ def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dic
     rd = RunDir(run)
     cfg = rd.load_config()
     hist = rd.read_history()
-    timing = rd.read_timing()
     evals = np.cumsum([r.evaluations for r in hist]).tolist()
     budget = int(cfg["population"]) * int(cfg["generations"])
     best = [r.best_fitness for r in hist]
@@ -210,7 +209,7 @@ def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dic
         "mean_hidden": [r.mean_hidden for r in hist],
         "mean_synapses": [r.mean_synapses for r in hist],
         "best_within_budget": max(within), "last_best_within_budget": within[-1],
-        "wall_s": float(sum(float(r["wall_s"]) for r in timing)),
+        "wall_s": rd.wall_seconds(),
         "claims": claim_metrics(run, task, a),
     }
 

@@ -31,23 +31,23 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from . import runinfo
-from .algorithms import check_algorithm, create_algorithm, restore_algorithm
+from .algorithms import Algorithm, check_algorithm, create_algorithm, restore_algorithm
 from .cli import emit
 from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict, validate_config
-from .ens3.algorithm import ENS3, ENS3Config, GenerationResult
+from .ens3.algorithm import ENS3Config, GenerationResult
 from .errors import UserError, run_cli
 from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for older imports
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
     HISTORY_COLUMNS,
+    RESUME_KEYS,
     HistoryRow,
     RunDir,
 )
 from .safety import RunLock, check_fingerprint, config_fingerprint, validate_checkpoint
 
 OUTPUTS = ["motor_left", "motor_right"]
-RESUME_KEYS = {"generations", "workers", "evaluator", "ray_address", "log"}
 
 
 # -- configuration -------------------------------------------------------------------------
@@ -244,7 +244,7 @@ def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
                         ) from None
 
 
-def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: ENS3, run: RunDir, history: list[dict],
+def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, history: list[dict],
            timing: list[dict], best: dict) -> int:
     from .evaluator import make_evaluator
     from .recording import make_recorder

@@ -45,6 +45,9 @@ LOCK_NAME = ".lock"
 CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
 CHECKPOINT_VERSION = 1
 TIMING_COLUMNS = ["generation", "wall_s", "evals_per_s"]
+# The config keys a resume may change (and that the config fingerprint and the recording id
+# leave out, with `out`): how long, on what, and where the log goes, never what is evolved.
+RESUME_KEYS = frozenset({"generations", "workers", "evaluator", "ray_address", "log"})
 
 
 @dataclass(frozen=True)

@@ -9,12 +9,13 @@ import json
 import math
 import os
 from collections.abc import Iterable
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from .config import MAX_GENERATIONS, MAX_HIDDEN, MAX_POPULATION, MAX_SEED
 from .errors import UserError
-from .rundir import LOCK_NAME  # the run folder (ens3_mj.rundir) owns its file names
+from .rundir import LOCK_NAME, TIMING_COLUMNS, HistoryRow  # the run folder owns its format
 
 
 class RunLock:
@@ -137,9 +138,12 @@ def _short(v: Any) -> str:
     return r if len(r) <= 40 else r[:37] + "..."
 
 
-_INT_COLUMNS = ("population", "best_hidden", "best_synapses", "evaluations")
-_NUM_COLUMNS = ("best_fitness", "mean_fitness", "median_fitness", "best_task_fitness",
-                "mean_hidden", "mean_synapses")
+# The column types come from the history row itself (generation and episode_seed are checked
+# on their own, with their own bounds); the timing columns after `generation` are numbers.
+_INT_COLUMNS = tuple(f.name for f in fields(HistoryRow)
+                     if f.type == "int" and f.name not in ("generation", "episode_seed"))
+_NUM_COLUMNS = tuple(f.name for f in fields(HistoryRow) if f.type != "int")
+_TIMING_NUM_COLUMNS = tuple(TIMING_COLUMNS[1:])
 
 
 def _genome(d: Any, where: str, inputs: list[str], outputs: list[str], max_hidden: int):
@@ -176,9 +180,9 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
     if timing:
         _list(timing, "timing", gen)
         for k, row in enumerate(timing):
-            row = _dict(row, f"timing[{k}]", ("generation", "wall_s", "evals_per_s"))
-            _num_text(row["wall_s"], f"timing[{k}].wall_s")
-            _num_text(row["evals_per_s"], f"timing[{k}].evals_per_s")
+            row = _dict(row, f"timing[{k}]", TIMING_COLUMNS)
+            for c in _TIMING_NUM_COLUMNS:
+                _num_text(row[c], f"timing[{k}].{c}")
     best = _dict(ck.get("best"), "best", ("generation", "fitness", "genome"))
     _int(best["generation"], "best.generation", 0, gen - 1)
     _finite(best["fitness"], "best.fitness")

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import UserError
+from ..rundir import RESUME_KEYS
 from . import entities
 
 if TYPE_CHECKING:  # rerun takes half a second to import; log=none never pays for it
@@ -125,8 +126,7 @@ def compact_recording(path: Path) -> bool:
 def run_recording_id(cfg: dict[str, Any], run_dir: Path) -> str:
     """The same id for every session of one run (so the viewer merges recording_part*.rrd):
     derived from what defines the experiment, not from what resume may change."""
-    keep = {k: v for k, v in cfg.items()
-            if k not in ("generations", "workers", "evaluator", "ray_address", "log", "out")}
+    keep = {k: v for k, v in cfg.items() if k not in RESUME_KEYS and k != "out"}
     text = json.dumps(keep, sort_keys=True, default=str) + "|" + Path(run_dir).resolve().name
     return str(uuid.uuid5(uuid.NAMESPACE_URL, "ens3-mj:" + hashlib.sha256(
         text.encode()).hexdigest()))
