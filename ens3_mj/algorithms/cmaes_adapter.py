@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from cmaes import CMA
 
+from ..defaults import section
 from ..ens3.algorithm import GenerationResult, Scored
 from ..ens3.genome import Genome
 from ..errors import UserError
@@ -39,7 +40,8 @@ from .base import (
 
 STATE_FORMAT = "ens3-mj-cmaes-state"
 STATE_VERSION = 1
-DEFAULTS: dict[str, Any] = {"hidden": 4, "sigma": 1.0, "mean": 0.0, "lr_adapt": False}
+# The cmaes: section of tasks/_defaults.yaml (its one source): the keys and types a run accepts.
+DEFAULTS: dict[str, Any] = section("cmaes")
 
 
 def synapse_keys(n_in: int, n_out: int, hidden: int) -> list[tuple[int, int]]:

@@ -39,6 +39,7 @@ import neat
 from neat.reporting import ReporterSet
 from neat.species import Species
 
+from ..defaults import section
 from ..ens3.algorithm import GenerationResult, Scored
 from ..ens3.genome import Genome
 from ..errors import UserError
@@ -54,33 +55,8 @@ STATE_FORMAT = "ens3-mj-neat-state"
 STATE_VERSION = 1
 ACTIVATION = "ens3_tanh"
 
-DEFAULTS: dict[str, Any] = {
-    "initial_connection": "full_direct",
-    "compatibility_threshold": 3.0,
-    "compatibility_disjoint_coefficient": 1.0,
-    "compatibility_weight_coefficient": 0.5,
-    "conn_add_prob": 0.5,
-    "conn_delete_prob": 0.2,
-    "node_add_prob": 0.2,
-    "node_delete_prob": 0.1,
-    "single_structural_mutation": False,
-    "weight_init_stdev": 1.0,
-    "weight_mutate_rate": 0.8,
-    "weight_mutate_power": 0.5,
-    "weight_replace_rate": 0.1,
-    "enabled_mutate_rate": 0.01,
-    "bias_init_stdev": 1.0,
-    "bias_mutate_rate": 0.7,
-    "bias_mutate_power": 0.5,
-    "bias_replace_rate": 0.1,
-    "elitism": 2,
-    "survival_threshold": 0.2,
-    "min_species_size": 2,
-    "max_stagnation": 20,
-    "species_elitism": 2,
-    "species_fitness_func": "max",
-    "reset_on_extinction": True,
-}
+# The neat: section of tasks/_defaults.yaml (its one source): the keys and types a run accepts.
+DEFAULTS: dict[str, Any] = section("neat")
 
 
 def ens3_tanh(z: float) -> float:
