@@ -40,7 +40,7 @@ from .config import TaskSpec
 from .ens3.genome import Genome
 from .ens3.network import Network, bistable_interval
 from .episode import Episode
-from .evaluator import Rollout, RolloutResult, compile_model, network_inputs
+from .evaluation import Rollout, RolloutResult, compile_model, network_inputs
 from .layout import ArenaLayout, as_layout
 from .robot import PULSES_PER_M, SPEED_PERIOD, dimensions
 from .rundir import RunDir

@@ -55,7 +55,7 @@ from .config import TaskSpec, load_spec
 from .ens3.genome import Genome
 from .ens3.network import Network
 from .errors import UserError, run_cli
-from .evaluator import (
+from .evaluation import (
     LocalEvaluator,
     Lockstep,
     PoolEvaluator,

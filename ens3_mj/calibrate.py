@@ -26,7 +26,7 @@ from .cli import Key, key_table, parse_keys, print_help, wants_help
 from .config import load_spec
 from .episode import Episode
 from .errors import UserError, run_cli
-from .evaluator import compile_model
+from .evaluation import compile_model
 from .robot import dimensions
 from .sensors import LIGHT_TABLE_MM, LIGHT_TABLE_READING
 

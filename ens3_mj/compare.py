@@ -158,7 +158,7 @@ def claim_metrics(run: Path, task: str, a: Args) -> dict[str, Any]:
     """The claim metrics ens3_mj.analysis offers, for the run's final best (best.json)."""
     from .analysis import coverage, lamp_approach, self_excitatory
     from .config import TaskSpec
-    from .evaluator import Rollout
+    from .evaluation import Rollout
 
     rd = RunDir(run)
     cfg = rd.load_config()

@@ -186,7 +186,7 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
     import numpy as np
     import rerun as rr
 
-    from .evaluator import Rollout
+    from .evaluation import Rollout
     from .recording import (
         REPLAY_APP_ID,
         close_stream,

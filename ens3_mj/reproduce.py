@@ -42,7 +42,7 @@ from .cli import Key, dataclass_keys, key_table, parse_keys, print_help, setting
 from .config import TaskSpec, load_spec
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
-from .evaluator import Rollout
+from .evaluation import Rollout
 from .figures import fig_network, fig_paths, fig_performance
 from .rundir import RunDir
 

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     import rerun as rr
 
     from ..ens3.genome import Genome
-    from ..evaluator import RolloutResult
+    from ..evaluation import RolloutResult
 
 COLLISION_TOLERANCE = 0.0015  # m: centre closer than radius + this to a surface = contact
 GRAPH_SCALE = 200.0  # netdraw units -> graph view units

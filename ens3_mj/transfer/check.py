@@ -28,7 +28,7 @@ from ..ens3.genome import Genome
 from ..ens3.network import Network
 from ..episode import fitness_weights, step_reward
 from ..errors import UserError
-from ..evaluator import Rollout, network_inputs
+from ..evaluation import Rollout, network_inputs
 from ..robot import PULSES_PER_M, dimensions
 from .cli import Session
 from .loop import LoopResult, StepRecord, check_link, run_loop, stopping

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..config import TaskSpec
 from ..episode import Episode, episode_seed
-from ..evaluator import compile_model
+from ..evaluation import compile_model
 from ..sensors import TwinIr
 
 
