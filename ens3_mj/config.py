@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import cached_property, lru_cache
 from typing import Any, NoReturn
 
@@ -151,6 +151,14 @@ class TaskSpec:
                             "start from one of tasks/*.yaml") from None
         spec.validate()
         return spec
+
+    def to_config(self) -> dict[str, Any]:
+        """The inverse of `from_config`: the plain config dict this spec is read from, as the
+        pool and Ray workers receive it (`from_config(spec.to_config()) == spec`)."""
+        return {"task": self.name, "experiment": self.experiment, "inputs": list(self.inputs),
+                "steps": self.steps, "terminate_on_collision": self.terminate_on_collision,
+                "robot": asdict(self.robot),  # every robot key, new ones included
+                "arena": self.arena, "fitness": dict(self.fitness)}
 
     def validate(self) -> None:
         if self.experiment not in EXPERIMENTS:

@@ -4,7 +4,6 @@ replaced and its genomes evaluated again. Also the helpers the Ray actors share 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -97,11 +96,9 @@ def _serve(conn: Connection, spec_dict: dict, noise: bool, slots: int, die: str 
 
 
 def spec_to_config(spec: TaskSpec) -> dict:
-    """A TaskSpec back to the plain config dict it was read from (for other processes)."""
-    return {"task": spec.name, "experiment": spec.experiment, "inputs": list(spec.inputs),
-            "steps": spec.steps, "terminate_on_collision": spec.terminate_on_collision,
-            "robot": dataclasses.asdict(spec.robot),  # every robot key, new ones included
-            "arena": spec.arena, "fitness": dict(spec.fitness)}
+    """A TaskSpec back to the plain config dict it was read from (for other processes); kept
+    for older imports: `TaskSpec.to_config` is the one definition."""
+    return spec.to_config()
 
 
 class _Worker:
@@ -145,7 +142,7 @@ class PoolEvaluator:
 
     def __init__(self, spec: TaskSpec, workers: int, noise: bool = True,
                  slots: int | None = None) -> None:
-        self.spec_dict = spec_to_config(spec)
+        self.spec_dict = spec.to_config()
         self.workers = workers
         self.noise = noise
         self.slots = slots

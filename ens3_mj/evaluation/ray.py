@@ -12,7 +12,7 @@ from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..errors import UserError
 from .engine import DEFAULT_SLOTS, Lockstep
-from .pool import DIE_ENV, _die_if_asked, _maxrss_kb, _pack, _unpack, spec_to_config
+from .pool import DIE_ENV, _die_if_asked, _maxrss_kb, _pack, _unpack
 from .results import EvalResult, RolloutResult, WorkersDied, _finished, evaluations, log
 
 
@@ -37,7 +37,7 @@ class RayEvaluator:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      ignore_reinit_error=True, **({} if address else {"num_cpus": workers}))
         self._actor_cls = ray.remote(num_cpus=1)(_RayWorker)
-        self.spec_dict = spec_to_config(spec)
+        self.spec_dict = spec.to_config()
         self.noise = noise
         self.slots = slots or DEFAULT_SLOTS
         self.actors = [self._new_actor() for _ in range(max(1, workers))]
