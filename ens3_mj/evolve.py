@@ -32,7 +32,7 @@ from omegaconf import OmegaConf
 
 from . import runinfo
 from .algorithms import Algorithm, check_algorithm, create_algorithm, restore_algorithm
-from .cli import emit
+from .cli import emit, wants_help
 from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3Config, GenerationResult
@@ -55,7 +55,7 @@ OUTPUTS = ["motor_left", "motor_right"]
 def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool]:
     task, resume, rest, help_ = None, None, [], False
     for a in argv:
-        if a in ("-h", "--help", "help"):
+        if wants_help([a]):
             help_ = True
         elif a.startswith("task="):
             task = a.split("=", 1)[1]
@@ -246,9 +246,9 @@ def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, history: list[dict],
            timing: list[dict], best: dict) -> int:
-    from .evaluator import make_evaluator
+    from .evaluation import make_evaluator
+    from .evaluation.replays import BackgroundReplays
     from .recording import make_recorder
-    from .replays import BackgroundReplays
 
     generations = int(cfg["generations"])
     # the recorder first: a viewer that cannot be reached must fail before workers start

@@ -2,7 +2,7 @@
 
 The recorder only records: evolve hands it each finished generation (`log_generation`) and,
 for the generations `replay_due` names, the traced replay of that generation's best
-(`log_replay`), which evolve runs itself beside the next generation (ens3_mj/replays.py).
+(`log_replay`), which evolve runs itself beside the next generation (ens3_mj/evaluation/replays.py).
 
 `make_recorder(cfg, spec, run_dir, resumed)` returns an object with:
   replay_every: int                        -- log.replay_every (0: no replays)

@@ -3,7 +3,6 @@ each finished generation and the replays evolve hands it; `make_recorder` picks 
 
 from __future__ import annotations
 
-import statistics
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -11,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from ..config import TaskSpec
 from ..defaults import default
 from ..errors import UserError
+from ..rundir import HistoryRow
 from . import entities as E
 from .blueprint import default_blueprint
 from .drawing import log_episode, log_evolution_styles, log_network, log_scene, replay_line
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     import rerun as rr
 
     from ..ens3.algorithm import GenerationResult
-    from ..evaluator import RolloutResult
+    from ..evaluation import RolloutResult
 
 
 class NullRecorder:
@@ -139,11 +139,9 @@ class RerunRecorder:
         import rerun as rr
 
         rec, g = self.rec, result.generation
-        median = float(statistics.median(result.fitness))
-        mean_hidden = float(statistics.fmean(result.n_hidden))
-        mean_synapses = float(statistics.fmean(result.n_synapses))
-        best_hidden = int(result.n_hidden[result.best_index])
-        best_synapses = int(result.n_synapses[result.best_index])
+        row = HistoryRow.from_result(result)  # the statistics as history.csv has them
+        median, mean_hidden, mean_synapses = row.median_fitness, row.mean_hidden, row.mean_synapses
+        best_hidden, best_synapses = int(row.best_hidden), int(row.best_synapses)
         evals = result.population_size / wall_s if wall_s > 0 else float("nan")
         scalars = {
             "fitness/best": float(result.best_fitness),

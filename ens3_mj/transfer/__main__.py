@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cli import parse_keys
+from ..cli import parse_keys, wants_help
 from ..errors import UserError
 from .check import (  # noqa: F401 - re-exported: the names the transfer tools have used
     AXLE_MM,
@@ -62,7 +62,6 @@ from .cli import (
     render_help,
     run_command,
     say,
-    wants_help,
 )
 from .loop import StepRecord
 
@@ -184,7 +183,7 @@ def main(argv: list[str], session: Session | None = None) -> int:
     if not argv:  # nothing to do is a usage error, not success (a script would go on)
         raise UserError("usage: python -m ens3_mj.transfer {run,check} genome=PATH "
                         "port=DEVICE [key=value ...]; see --help for every key")
-    if argv[0] in ("-h", "--help", "help"):
+    if wants_help(argv[:1]):
         say(help_text(None))
         return EXIT_OK
     command, rest = argv[0], argv[1:]

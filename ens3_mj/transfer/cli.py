@@ -215,7 +215,3 @@ def render_help(usage: str, about: str, keys: Sequence[Key], exit_codes: bool = 
         lines += ["", "exit codes:"]
         lines += [f"  {code:>3}  {text}" for code, text in EXIT_CODES]
     return "\n".join(lines)
-
-
-def wants_help(argv: list[str]) -> bool:
-    return any(a in ("-h", "--help", "help") for a in argv)

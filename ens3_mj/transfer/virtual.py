@@ -110,7 +110,8 @@ def virtual_khepera(task: str | TaskSpec, seed: int = 0, baud: int = 38400, time
 
 
 def main(argv: list[str]) -> int:
-    from .cli import render_help, say, wants_help
+    from ..cli import wants_help
+    from .cli import render_help, say
 
     if wants_help(argv):
         say(render_help("python -m ens3_mj.transfer.virtual [key=value ...]",
