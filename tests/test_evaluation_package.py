@@ -53,6 +53,22 @@ def test_engine_takes_collision_flags_from_episode():
     assert sum(flags) == len(walls) + len(obstacles)  # nothing else counts as a collision
 
 
+def test_engine_takes_obstacle_ids_from_the_arena_entity():
+    """compile_task_model gives the walls' and obstacles' ids as the arena entity binds them;
+    they are the geoms the engine's episode counts as a collision, and the same the names
+    of the layout would find."""
+    from ens3_mj.episode import Episode
+    from ens3_mj.evaluation.engine import compile_task_model
+
+    for task in ("obstacle", "light", "obstacle_cluttered"):
+        spec = load_spec(task, ["steps=5"])
+        model, ids = compile_task_model(spec)
+        assert len(ids) == len(spec.layout.obstacle_geom_names) and 0 not in ids  # 0: floor
+        flags = Lockstep(spec, slots=1).episode.obstacle_flags
+        assert [g for g, f in enumerate(flags) if f] == sorted(ids), task
+        assert flags == Episode(spec, model).obstacle_flags  # found by name: the same
+
+
 def test_evaluate_returns_typed_results_the_algorithm_loop_uses():
     """evaluate() gives one EvalResult per genome (the rollout's task fitness, steps and
     collision); tell() takes them and selects exactly as from the bare numbers."""
@@ -79,3 +95,17 @@ def test_evaluate_returns_typed_results_the_algorithm_loop_uses():
         assert a.steps == [r.steps for r in results] and b.steps == []
         assert a.collisions == sum(r.collided for r in results)
     assert typed.state_dict() == plain.state_dict()
+
+
+def test_spec_to_config_round_trips():
+    """What the pool and Ray workers receive reads back to the very same spec, for every
+    task and with overrides (a robot key, a fitness term) that a field-by-field copy could
+    drop."""
+    from ens3_mj.config import TaskSpec
+
+    for task, overrides in (("light", []), ("obstacle", ["robot.noise.motor=0.0"]),
+                            ("obstacle_cluttered", ["steps=77", "terminate_on_collision=true"])):
+        spec = load_spec(task, overrides)
+        back = TaskSpec.from_config(spec.to_config())
+        assert back == spec, task
+        assert evaluation.spec_to_config(spec) == spec.to_config()

@@ -62,15 +62,23 @@ _dot = getattr(np.dot, "_implementation", np.dot)
 _concat = getattr(np.concatenate, "_implementation", np.concatenate)
 
 
-def compile_model(spec: TaskSpec) -> mujoco.MjModel:
-    """The MjModel of the task, compiled from the composer task's own MJCF."""
+def compile_task_model(spec: TaskSpec) -> tuple[mujoco.MjModel, list[int]]:
+    """The MjModel of the task, compiled from the composer task's own MJCF, and the ids of
+    its walls and obstacles, taken from the arena entity through `physics.bind` (as the task
+    does), not rebuilt from their names."""
     from dm_control import mjcf
 
     from ..tasks import make_task
 
-    task = make_task(spec)
-    physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
-    return physics.model.ptr
+    arena = make_task(spec).root_entity
+    physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
+    obstacles = [int(g) for g in physics.bind(arena.obstacle_geoms).element_id]
+    return physics.model.ptr, obstacles
+
+
+def compile_model(spec: TaskSpec) -> mujoco.MjModel:
+    """The MjModel of the task, compiled from the composer task's own MJCF."""
+    return compile_task_model(spec)[0]
 
 
 def network_inputs(spec: TaskSpec, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
@@ -178,7 +186,7 @@ class Lockstep:
     def __init__(self, spec: TaskSpec, model: mujoco.MjModel | None = None, noise: bool = True,
                  slots: int = DEFAULT_SLOTS) -> None:
         self.spec = spec
-        self.model = compile_model(spec) if model is None else model
+        self.model, obstacles = compile_task_model(spec) if model is None else (model, None)
         # the same model with its sensors on: a sensing step is a call on this copy instead of
         # toggling the flag around a loop of its own (MjData does not care which of two equal
         # models steps it; only the sensor flag differs)
@@ -186,7 +194,7 @@ class Lockstep:
         self._sensing.opt.disableflags = self.model.opt.disableflags & ~_SENSOR_FLAG
         self.noise = noise
         self.capacity = max(1, int(slots))
-        self.episode = ep = Episode(spec, self.model, noise=noise)
+        self.episode = ep = Episode(spec, self.model, noise=noise, obstacle_geoms=obstacles)
         self.sense_light = ep.sense_light
         self.n_in = len(spec.input_labels)
         self.pending: deque[_Job] = deque()
