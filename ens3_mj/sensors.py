@@ -31,8 +31,8 @@ Ambient light (manual's 50 W lamp table, same section; docs/light.md has the der
     geom (walls, obstacles; geom group 0) first;
   * the reading is max(50, 500 - sum over lamps), times uniform +-5 % noise, rounded.
 
-Two implementations, bit-identical by test: `SensorSuite.proximity` (roadnarrows) /
-`SensorSuite.light` are the plain reference (one robot, written like the model above), and
+Two implementations, bit-identical by test: tests/oracle_sensors.py holds the plain reference
+(one robot, written like the model above; used only by the tests), and
 `IrModel.readings` / `light_readings` compute the same numbers for a batch of robots at once
 with elementwise numpy operations in the same order (elementwise IEEE arithmetic does not
 depend on the array shape). `Episode` and the lockstep evaluator both use the batch form, so
@@ -92,12 +92,6 @@ FAN_WEIGHT = np.cos(1.5 * np.radians(FAN_DEG))  # angular sensitivity of each fa
 N_RAYS = N_SENSORS * len(FAN_DEG)
 
 
-def proximity_response(distance_m: np.ndarray | float) -> np.ndarray:
-    """Reading of a sensor facing a flat white wall at `distance_m` (no noise)."""
-    d_mm = np.asarray(distance_m, dtype=float) * 1000.0
-    return np.interp(d_mm, PROX_TABLE_MM, PROX_TABLE_READING, right=0.0)
-
-
 def light_darkening(distance_m: np.ndarray | float) -> np.ndarray:
     """How far one on-axis lamp at `distance_m` pulls the 500 'dark' reading down."""
     d_mm = np.maximum(np.asarray(distance_m, dtype=float) * 1000.0, 1e-9)
@@ -117,12 +111,6 @@ def light_angle_gain(v: np.ndarray, dist: np.ndarray, axis: np.ndarray) -> np.nd
     cos_phi = (hx * axis[..., 0] + hy * axis[..., 1]) / np.maximum(hlen, 1e-12)
     side = (hlen / dist) * _angular_sensitivity(cos_phi)
     return np.minimum(side + np.maximum(vz, 0.0) / dist, 1.0)
-
-
-def angular_sensitivity(cos_angle: np.ndarray) -> np.ndarray:
-    """cos(1.5 theta) inside +-60 degrees, 0 outside (KSim's acceptance law)."""
-    theta = np.arccos(np.clip(cos_angle, -1.0, 1.0))
-    return np.where(theta < np.radians(ACCEPTANCE_DEG), np.cos(1.5 * theta), 0.0)
 
 
 def _noise_default(name: str) -> Any:
@@ -235,45 +223,6 @@ class SensorSuite:
         d = data.sensordata[self._ray_slice].reshape(N_SENSORS, self.rays_per_sensor)
         return np.where((d < 0.0) | (d > PROX_RANGE), PROX_RANGE, d)
 
-    def proximity(self, data: mujoco.MjData, noise: np.ndarray | None = None,
-                  levels: NoiseLevels = NoiseLevels()) -> np.ndarray:
-        """8 readings 0..1023; `noise` is (2, 8) uniform [-1, 1) draws, or None for none."""
-        d_mm = self.ray_distances(data) * 1000.0
-        clean = (np.interp(d_mm, PROX_TABLE_MM, PROX_TABLE_READING) * self._fan_weight).max(1)
-        if noise is None:
-            return np.rint(clean)
-        noisy = clean * (1.0 + levels.proximity * noise[0]) + levels.proximity_floor * 0.5 * (
-            noise[1] + 1.0)
-        return np.clip(np.rint(noisy), 0.0, PROX_MAX)
-
-    def light(self, data: mujoco.MjData, noise: np.ndarray | None = None,
-              levels: NoiseLevels = NoiseLevels()) -> np.ndarray:
-        """8 readings, ~500 dark .. 50 bright; `noise` is 8 uniform [-1, 1) draws or None.
-
-        Occlusion is decided by the line of sight from the robot's centre (at sensor height)
-        to the lamp: one ray per lamp, the sensors being within 27 mm of the centre.
-        """
-        darkening = np.zeros(N_SENSORS)
-        if len(self.lamps):
-            pos = data.site_xpos[self.ls_sites]
-            axis = data.site_xmat[self.ls_sites][:, [0, 3, 6]]  # site x axes in world frame
-            centre = data.site_xpos[self.centre]
-            for lamp in self.lamps:
-                target = data.xpos[lamp]
-                los = target - centre
-                los_len = math.sqrt(los @ los)
-                hit = mujoco.mj_ray(self.model, data, centre, los / los_len, ARENA_GROUP, 1,
-                                    self.body, self._hit)
-                if 0.0 <= hit < los_len:
-                    continue
-                v = target - pos
-                dist = np.sqrt((v * v).sum(axis=1))
-                darkening += light_angle_gain(v, dist, axis) * light_darkening(dist)
-        clean = np.maximum(LIGHT_BRIGHT, LIGHT_DARK - darkening)
-        if noise is None:
-            return np.rint(clean)
-        return np.rint(clean * (1.0 + levels.light * noise))
-
 
 @dataclass(frozen=True)
 class DataViews:
@@ -306,8 +255,9 @@ _ACCEPTANCE_RAD = np.radians(ACCEPTANCE_DEG)
 
 
 def _angular_sensitivity(cos_angle: np.ndarray) -> np.ndarray:
-    """`angular_sensitivity` with cheaper calls, same numbers: maximum/minimum equal clip here
-    (they can only differ in the sign of a zero, and arccos(-0.0) == arccos(0.0))."""
+    """cos(1.5 theta) inside +-60 degrees, 0 outside (KSim's acceptance law): the reference
+    (tests/oracle_sensors.py) with cheaper calls, same numbers: maximum/minimum equal clip
+    here (they can only differ in the sign of a zero, and arccos(-0.0) == arccos(0.0))."""
     theta = np.arccos(np.minimum(np.maximum(cos_angle, -1.0), 1.0))
     return np.where(theta < _ACCEPTANCE_RAD, np.cos(1.5 * theta), 0.0)
 
@@ -347,9 +297,9 @@ def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
                        offset: np.ndarray | None = None) -> np.ndarray:
     """(B, 8) proximity readings from raw rangefinder distances `rays` (B, 40) in m.
 
-    Same numbers as `SensorSuite.proximity`: a distance beyond range (or -1, no hit) reads 0
-    from the table either way (`left=0` for -1, the table's last value 0 beyond 120 mm), so the
-    range clamp is folded into the interpolation.
+    Same numbers as the reference (tests/oracle_sensors.py): a distance beyond range (or -1,
+    no hit) reads 0 from the table either way (`left=0` for -1, the table's last value 0
+    beyond 120 mm), so the range clamp is folded into the interpolation.
     """
     lit = _interp(rays * 1000.0, PROX_TABLE_MM, PROX_TABLE_READING, 0.0, None)
     clean = strongest_ray(lit, rays.shape)
@@ -364,7 +314,8 @@ def proximity_readings(rays: np.ndarray, gain: np.ndarray | None = None,
 def light_readings(pos: np.ndarray, axis: np.ndarray, lamps: np.ndarray, visible: np.ndarray,
                    gain: np.ndarray | None = None) -> np.ndarray:
     """(B, 8) light readings: sensor positions and optical axes (B, 8, 3), lamp positions
-    (B, m, 3) and their visibility (B, m); the same arithmetic as `SensorSuite.light`."""
+    (B, m, 3) and their visibility (B, m); the same arithmetic as the reference
+    (tests/oracle_sensors.py)."""
     darkening = np.zeros(pos.shape[:-1])
     for k in range(lamps.shape[1]):
         v = lamps[:, k, None, :] - pos

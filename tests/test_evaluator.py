@@ -12,9 +12,11 @@ import logging
 
 import mujoco
 import numpy as np
+import oracle_sensors as oracle
 import pytest
 
 import ens3_mj
+from ens3_mj import sensors
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.network import Network
@@ -228,7 +230,7 @@ def test_trace_matches_episode_helpers():
 # -- the numerics the batch relies on ---------------------------------------------------------
 
 def test_batch_sensing_equals_reference_implementation():
-    """Episode/Lockstep readings (batch code) equal SensorSuite.proximity/light (the plain
+    """Episode/Lockstep readings (batch code) equal tests/oracle_sensors.py (the plain
     reference) at random poses near walls, obstacles and lamps, with and without noise."""
     spec = load_spec("light_two", ["robot.ir_model=roadnarrows"])  # the reference's model
     arena = dict(spec.arena, obstacles=[
@@ -243,16 +245,20 @@ def test_batch_sensing_equals_reference_implementation():
     for _ in range(300):
         x, y = rng.uniform(-0.48, 0.48, 2)
         ep.place(d, x, y, rng.uniform(-np.pi, np.pi))
-        assert np.array_equal(ep.proximity, ep.sensors.proximity(d))
-        assert np.array_equal(ep.light, ep.sensors.light(d))
+        assert np.array_equal(ep.proximity, oracle.proximity(ep.sensors, d))
+        assert np.array_equal(ep.light, oracle.light(ep.sensors, d))
     noisy = Episode(spec, model, noise=True, light=True)
     mujoco.mj_resetData(model, d)
     noisy.reset(d, 9)
     for t in range(1, 200):
         noisy.step(d, rng.uniform(-1, 1, 2))
         assert np.array_equal(noisy.proximity,
-                              noisy.sensors.proximity(d, noisy._prox_noise[t], levels))
-        assert np.array_equal(noisy.light, noisy.sensors.light(d, noisy._light_noise[t], levels))
+                              oracle.proximity(noisy.sensors, d, noisy._prox_noise[t], levels))
+        assert np.array_equal(noisy.light,
+                              oracle.light(noisy.sensors, d, noisy._light_noise[t], levels))
+    # the acceptance law the batch computes with cheaper calls, against the reference
+    c = np.concatenate([np.linspace(-1.2, 1.2, 2001), [-0.0, 0.0, 0.5, -1.0, 1.0]])
+    assert np.array_equal(sensors._angular_sensitivity(c), oracle.angular_sensitivity(c))
 
 
 def test_elementwise_numpy_does_not_depend_on_array_shape():
