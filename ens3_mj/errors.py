@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from contextlib import AbstractContextManager, nullcontext
+from typing import Any, NoReturn
 
 
 class UserError(Exception):
@@ -18,20 +19,51 @@ def fail(message: str) -> NoReturn:
     raise UserError(message)
 
 
-def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = None) -> NoReturn:
-    """Run a command-line entry point, turning UserError into a one-line message and exit 2."""
-    args = sys.argv[1:] if argv is None else argv
-    try:
-        code = main(args)
-    except UserError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, as SIGPIPE would
+Describe = Callable[[BaseException], "tuple[int, str | None] | None"]
+
+
+def describe_error(exc: BaseException) -> tuple[int, str | None] | None:
+    """The exit code and stderr line of the usual ways out of a command; None for an
+    exception that is a bug (it keeps its traceback)."""
+    if isinstance(exc, UserError):
+        return 2, f"error: {exc}"
+    if isinstance(exc, KeyboardInterrupt):
+        return 130, "interrupted"
+    if isinstance(exc, BrokenPipeError):  # the reader went away (`| head`): stop quietly
         from .cli import silence_stdout
 
         silence_stdout()
-        sys.exit(141)
-    sys.exit(code or 0)
+        return 141, None
+    return None
+
+
+def _print_err(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def run_guarded(main: Callable[[list[str]], int | None], argv: list[str], *,
+                guard: Callable[[], AbstractContextManager[Any]] = nullcontext,
+                describe: Describe = describe_error,
+                report: Callable[[str], None] = _print_err) -> int:
+    """The one error runner of every command: run `main(argv)` inside `guard()` (e.g. signal
+    handling) and turn how it ended into an exit code and at most one stderr line, through
+    `describe` (the default: UserError -> 2, Ctrl-C -> 130, broken pipe -> 141; None from it
+    re-raises). SystemExit passes through."""
+    with guard():
+        try:
+            return main(argv) or 0
+        except BaseException as exc:  # noqa: BLE001 - `describe` decides which are handled
+            if isinstance(exc, SystemExit):
+                raise
+            handled = describe(exc)
+            if handled is None:
+                raise
+            code, line = handled
+            if line is not None:
+                report(line)
+            return code
+
+
+def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = None) -> NoReturn:
+    """Run a command-line entry point, turning UserError into a one-line message and exit 2."""
+    sys.exit(run_guarded(main, sys.argv[1:] if argv is None else argv))

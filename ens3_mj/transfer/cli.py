@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, TextIO
 
 from ..cli import Key, key_table
-from ..errors import UserError
+from ..errors import UserError, run_guarded
 from .protocol import (
     KheperaCommandError,
     KheperaLinkError,
@@ -176,14 +176,11 @@ def say(text: str, stream: TextIO | None = None) -> None:
             os.close(devnull)
 
 
-def run_command(main: Callable[[list[str], Session], int], argv: list[str],
-                process: bool = False) -> int:
-    """Run `main(argv, session)` under `termination_signals`; map how it ended to an exit code
-    and at most one stderr line (see EXIT_CODES). `process`: the caller exits with the code
-    next, so signals stay ignored after it."""
-    session = Session()
-    # The stderr line carries what the log records say (stop failures, unstable rollouts), so
-    # they must not add lines of their own, whatever handlers an imported library installed.
+@contextlib.contextmanager
+def _command_guard(process: bool) -> Iterator[None]:
+    """Termination signals handled, and the package's log records kept off stderr: the one
+    stderr line carries what they say (stop failures, unstable rollouts), so they must not add
+    lines of their own, whatever handlers an imported library installed."""
     pkg = logging.getLogger("ens3_mj")
     quiet = logging.NullHandler()
     propagate = pkg.propagate
@@ -192,18 +189,27 @@ def run_command(main: Callable[[list[str], Session], int], argv: list[str],
     with termination_signals(then_ignore=process), contextlib.ExitStack() as stack:
         stack.callback(pkg.removeHandler, quiet)
         stack.callback(setattr, pkg, "propagate", propagate)
-        try:
-            return main(argv, session)
-        except BaseException as exc:  # noqa: BLE001 - every way out gets its line and code
-            if isinstance(exc, SystemExit):
-                raise
-            code, line = describe(exc, session)
-            if code == EXIT_INTERNAL and os.environ.get("ENS3_MJ_DEBUG"):
-                import traceback
+        yield
 
-                traceback.print_exception(exc)
-            say(line, sys.stderr)
-            return code
+
+def run_command(main: Callable[[list[str], Session], int], argv: list[str],
+                process: bool = False) -> int:
+    """Run `main(argv, session)` under `termination_signals`; map how it ended to an exit code
+    and at most one stderr line (see EXIT_CODES), through errors.run_guarded with transfer's
+    hooks. `process`: the caller exits with the code next, so signals stay ignored after it."""
+    session = Session()
+
+    def describe_exit(exc: BaseException) -> tuple[int, str]:
+        code, line = describe(exc, session)  # every way out gets its line and code
+        if code == EXIT_INTERNAL and os.environ.get("ENS3_MJ_DEBUG"):
+            import traceback
+
+            traceback.print_exception(exc)
+        return code, line
+
+    return run_guarded(lambda args: main(args, session), argv,
+                       guard=lambda: _command_guard(process), describe=describe_exit,
+                       report=lambda line: say(line, sys.stderr))
 
 
 # -- keys and --help ---------------------------------------------------------------------------
