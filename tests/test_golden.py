@@ -86,6 +86,21 @@ def test_resumed_run_writes_the_golden_files(task):
         assert got[rel] == want[rel], f"{task} resumed: {rel} differs from tests/golden/{task}"
 
 
+def test_pool_run_writes_the_golden_files():
+    """Two pool workers (persistent processes, each its share of the genomes) write the same
+    files as the one-process run: a history depends on the seed and config, never on the
+    worker count. config.yaml differs only in its `workers:` line."""
+    run = Path("run")
+    args = [a for a in ARGS if not a.startswith("workers=")] + ["workers=2"]
+    assert main(["task=obstacle", *args, f"generations={GENERATIONS}", f"out={run}"]) == 0
+    got, want = _normalised(run), _golden("obstacle")
+    assert "\nworkers: 1\n" in want["config.yaml"] and "\nworkers: 2\n" in got["config.yaml"]
+    got["config.yaml"] = got["config.yaml"].replace("\nworkers: 2\n", "\nworkers: 1\n")
+    assert sorted(got) == sorted(want)
+    for rel in want:
+        assert got[rel] == want[rel], f"workers=2: {rel} differs from tests/golden/obstacle/{rel}"
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_rundir_reads_back_the_golden_run(task):
     """The typed readers give back exactly what the golden files hold: history rows that
