@@ -242,7 +242,7 @@ def _median(xs: list[float]) -> float:
 
 def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
     from .analysis import drive_through, element_history, exploration, transfer_starts
-    from .evaluator import Rollout
+    from .evaluation import Rollout
 
     g, genome, spec, cfg = _last_best(run)
     h0, h1 = (int(x) for x in m["horizons"])
@@ -277,7 +277,7 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
         turning_radius,
         without_lamps,
     )
-    from .evaluator import Rollout
+    from .evaluation import Rollout
 
     g, genome, spec, cfg = _last_best(run)
     app = lamp_approach(genome, spec, int(m["light_starts"]), seed=2000)

@@ -32,7 +32,7 @@ from ..analysis import (
 )
 from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
-from ..evaluator import Rollout
+from ..evaluation import Rollout
 from ..rundir import RunDir
 from .runs import Settings, gen_genome, light_best, run_steps
 
