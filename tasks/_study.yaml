@@ -32,6 +32,11 @@ cells:
   ir_measured: {set: {robot.ir_model: measured}}
   ir_ksim: {set: {robot.ir_model: ksim}}
   ir_roadnarrows: {set: {robot.ir_model: roadnarrows}}
+  ir_measured_uniform:      # the measured curve, every robot alike (floors 64, gains 1)
+    obstacle: {robot.ir.floor_sd_sensor: 0.0, robot.ir.floor_sd_day: 0.0,
+               robot.ir.floor_sd_sensor_day: 0.0, robot.ir.gain_sd_sensor: 0.0,
+               robot.ir.gain_sd_day: 0.0, robot.ir.gain_sd_sensor_day: 0.0}
+    experiments: [obstacle]
   motor_noise_off: {set: {robot.noise.motor: 0.0}}
   latency_0: {set: {robot.latency_steps: 0}}
   latency_1: {set: {robot.latency_steps: 1}}
