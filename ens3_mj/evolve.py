@@ -35,7 +35,7 @@ from .algorithms import Algorithm, check_algorithm, create_algorithm, restore_al
 from .cli import emit, wants_help
 from .cli import print_help as cli_help
 from .config import TaskSpec, compose, to_dict, validate_config
-from .ens3.algorithm import ENS3Config, GenerationResult
+from .ens3.algorithm import ENS3Config, GenerationResult, ens3_config  # noqa: F401 - re-exported
 from .errors import UserError, run_cli
 from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for older imports
     CHECKPOINT_FORMAT,
@@ -70,23 +70,10 @@ def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool
     return task, resume, rest, help_
 
 
-def ens3_config(cfg: dict[str, Any]) -> ENS3Config:
-    return ENS3Config.from_mapping({
-        "population": cfg["population"],
-        "pressure": cfg["selection"]["pressure"],
-        "selection": cfg["selection"].get("method", "rank"),
-        "variation": cfg["variation"],
-        "schedule": cfg.get("schedule"),  # list or mapping form, parsed and checked there
-        "neuron_cost": cfg["costs"]["neuron"],
-        "synapse_cost": cfg["costs"]["synapse"],
-    })
-
-
 def check_config(cfg: dict[str, Any]) -> None:
     """The whole config against the schema of ens3_mj.config (types, ranges, dead keys)."""
     validate_config(cfg, "config")
     TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
-    ens3_config(cfg)
     check_algorithm(cfg)  # algorithm: ens3 | neat | cmaes and its section
     from .recording import check_log_config
 

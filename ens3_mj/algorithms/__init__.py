@@ -24,17 +24,46 @@ __all__ = ["ALGORITHMS", "Algorithm", "AlgorithmEntry", "algorithm_name", "check
 
 def _ens3_from_config(cfg: dict[str, Any], inputs: list[str], outputs: list[str]) -> Algorithm:
     from ..ens3.algorithm import ENS3
-    from ..evolve import ens3_config
 
-    return ENS3(ens3_config(cfg), inputs, outputs, seed=cfg["seed"])
+    return ENS3.from_config(cfg, inputs, outputs)
 
 
 def _ens3_from_state(cfg: dict[str, Any], state: Mapping[str, Any]) -> Algorithm:
-    from ..ens3.algorithm import ENS3
-    from ..evolve import ens3_config
+    from ..ens3.algorithm import ENS3, ens3_config
 
     ens3_config(cfg)  # the config is checked as at the start
     return ENS3.from_state_dict(state)
+
+
+def _ens3_check(cfg: Mapping[str, Any]) -> None:
+    from ..ens3.algorithm import ens3_config
+
+    ens3_config(cfg)  # ENS3's own sections, even when another algorithm runs (the task
+    # files carry them for every run, and resuming checks them again)
+
+
+def _library(name: str) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec(name) is None:
+        raise UserError(f"algorithm={name} needs the {name} library, which is not "
+                        "installed; install it with pip install -e '.[compare]'")
+
+
+def _neat_check(cfg: Mapping[str, Any]) -> None:
+    _library("neat")
+    _ens3_check(cfg)
+    from .neat_adapter import neat_config
+
+    neat_config(cfg, 1, 2)
+
+
+def _cmaes_check(cfg: Mapping[str, Any]) -> None:
+    _library("cmaes")
+    _ens3_check(cfg)
+    from .cmaes_adapter import CMAESAlgorithm
+
+    CMAESAlgorithm(cfg, ["x"], ["l", "r"], None, build=False)
 
 
 def _neat_from_config(cfg: dict[str, Any], inputs: list[str], outputs: list[str]) -> Algorithm:
@@ -64,11 +93,13 @@ def _cmaes_from_state(cfg: dict[str, Any], state: Mapping[str, Any]) -> Algorith
 ALGORITHMS: dict[str, AlgorithmEntry] = {
     "ens3": AlgorithmEntry("ens3", "ENS3: structure and weights by mutation and Poisson "
                            "selection, no crossover (ens3_mj/ens3)", _ens3_from_config,
-                           _ens3_from_state),
+                           _ens3_from_state, _ens3_check),
     "neat": AlgorithmEntry("neat", "NEAT (neat-python 2.0.0): topology and weights with "
-                           "speciation and crossover", _neat_from_config, _neat_from_state),
+                           "speciation and crossover", _neat_from_config, _neat_from_state,
+                           _neat_check),
     "cmaes": AlgorithmEntry("cmaes", "CMA-ES (cmaes 0.13.1): the weights of a fixed, fully "
-                            "recurrent network", _cmaes_from_config, _cmaes_from_state),
+                            "recurrent network", _cmaes_from_config, _cmaes_from_state,
+                            _cmaes_check),
 }
 
 
@@ -87,21 +118,7 @@ def check_algorithm(cfg: Mapping[str, Any]) -> None:
     """Every check of the algorithm's settings, without starting a run (evolve's check_config
     calls it before any folder is made)."""
     name = algorithm_name(cfg)
-    library = {"neat": "neat", "cmaes": "cmaes"}.get(name)
-    if library is not None:
-        import importlib.util
-
-        if importlib.util.find_spec(library) is None:
-            raise UserError(f"algorithm={name} needs the {library} library, which is not "
-                            "installed; install it with pip install -e '.[compare]'")
-    if name == "neat":
-        from .neat_adapter import neat_config
-
-        neat_config(cfg, 1, 2)
-    elif name == "cmaes":
-        from .cmaes_adapter import CMAESAlgorithm
-
-        CMAESAlgorithm(cfg, ["x"], ["l", "r"], None, build=False)
+    ALGORITHMS[name].check(cfg)
     if name != "ens3" and cfg.get("episodes_from"):
         from .base import episode_seeds_from
 

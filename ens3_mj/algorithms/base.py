@@ -52,6 +52,8 @@ class AlgorithmEntry:
     summary: str
     from_config: Callable[[dict[str, Any], list[str], list[str]], Algorithm]
     from_state_dict: Callable[[dict[str, Any], Mapping[str, Any]], Algorithm]
+    #: every check of the algorithm's settings, without building it (evolve's check_config)
+    check: Callable[[Mapping[str, Any]], None] = lambda cfg: None
 
 
 # -- shared pieces for the comparison algorithms ---------------------------------------------

@@ -235,8 +235,28 @@ def task_fitness_of(results: Sequence[float | Scored]) -> tuple[np.ndarray, list
     return np.asarray(results, dtype=np.float64), [], []
 
 
+def ens3_config(cfg: Mapping[str, Any]) -> ENS3Config:
+    """ENS3's settings from a resolved task config: its own sections (population, selection,
+    variation, schedule, costs), each checked on the way in."""
+    return ENS3Config.from_mapping({
+        "population": cfg["population"],
+        "pressure": cfg["selection"]["pressure"],
+        "selection": cfg["selection"].get("method", "rank"),
+        "variation": cfg["variation"],
+        "schedule": cfg.get("schedule"),  # list or mapping form, parsed and checked there
+        "neuron_cost": cfg["costs"]["neuron"],
+        "synapse_cost": cfg["costs"]["synapse"],
+    })
+
+
 class ENS3:
     """The ENS3 loop state: population, generation counter, one random generator."""
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any], inputs: Sequence[str],
+                    outputs: Sequence[str]) -> ENS3:
+        """A fresh run from a resolved task config (the algorithm registry's entry point)."""
+        return cls(ens3_config(cfg), inputs, outputs, seed=cfg["seed"])
 
     def __init__(
         self,
