@@ -4,34 +4,7 @@ rollouts, local, pool and Ray evaluators), where new code should import it from.
 
 from __future__ import annotations
 
-from .evaluation import (
-    DEFAULT_SLOTS,
-    DIE_ENV,
-    RAY_CONNECT_TIMEOUT,
-    RAY_INIT_TIMEOUT,
-    EvalResult,
-    Evaluator,
-    LocalEvaluator,
-    Lockstep,
-    PoolEvaluator,
-    RayEvaluator,
-    Rollout,
-    RolloutResult,
-    SafeGrid,
-    WorkersDied,
-    check_ray_address,
-    compile_model,
-    default_workers,
-    make_evaluator,
-    network_inputs,
-    spec_to_config,
-    worst_fitness,
-)
+from . import evaluation as _evaluation
+from .evaluation import *  # noqa: F403 - the package's public names, one list of them
 
-__all__ = [
-    "DEFAULT_SLOTS", "DIE_ENV", "RAY_CONNECT_TIMEOUT", "RAY_INIT_TIMEOUT", "EvalResult",
-    "Evaluator",
-    "LocalEvaluator", "Lockstep", "PoolEvaluator", "RayEvaluator", "Rollout", "RolloutResult",
-    "SafeGrid", "WorkersDied", "check_ray_address", "compile_model", "default_workers",
-    "make_evaluator", "network_inputs", "spec_to_config", "worst_fitness",
-]
+__all__ = list(_evaluation.__all__)

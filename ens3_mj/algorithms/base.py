@@ -65,6 +65,17 @@ def own_episode_seed(seed: int, generation: int) -> int:
     return int(rng.integers(0, SEED_LIMIT))
 
 
+def episode_seed_of(seeds: Sequence[int] | None, seed: int, generation: int) -> int:
+    """The episode seed of `generation`: from the `episodes_from` list when one is given (the
+    same start poses as that run), otherwise drawn with `own_episode_seed`."""
+    if seeds is None:
+        return own_episode_seed(seed, generation)
+    if generation >= len(seeds):
+        raise UserError(f"episodes_from lists {len(seeds)} generations; "
+                        f"generation {generation} has no episode seed")
+    return seeds[generation]
+
+
 def configured_episode_seeds(cfg: Mapping[str, Any]) -> list[int] | None:
     """The episode seeds `episodes_from` names (a finished run's), or None: drawn per generation."""
     src = cfg.get("episodes_from")

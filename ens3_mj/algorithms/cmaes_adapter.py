@@ -34,8 +34,8 @@ from .base import (
     costs_of,
     decode,
     encode,
+    episode_seed_of,
     make_result,
-    own_episode_seed,
 )
 
 STATE_FORMAT = "ens3-mj-cmaes-state"
@@ -117,12 +117,7 @@ class CMAESAlgorithm:
         return len(self.bounds)
 
     def episode_seed(self, generation: int) -> int:
-        if self.episode_seeds is not None:
-            if generation >= len(self.episode_seeds):
-                raise UserError(f"episodes_from lists {len(self.episode_seeds)} generations; "
-                                f"generation {generation} has no episode seed")
-            return self.episode_seeds[generation]
-        return own_episode_seed(self.seed, generation)
+        return episode_seed_of(self.episode_seeds, self.seed, generation)
 
     def genome(self, x: np.ndarray) -> Genome:
         return to_genome(x, self.inputs, self.outputs, self.hidden, self.evolve_bias)

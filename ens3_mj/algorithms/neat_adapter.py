@@ -47,8 +47,8 @@ from .base import (
     check_section,
     configured_episode_seeds,
     costs_of,
+    episode_seed_of,
     make_result,
-    own_episode_seed,
 )
 
 STATE_FORMAT = "ens3-mj-neat-state"
@@ -284,12 +284,7 @@ class NEATAlgorithm:
             random.setstate(saved)
 
     def episode_seed(self, generation: int) -> int:
-        if self.episode_seeds is not None:
-            if generation >= len(self.episode_seeds):
-                raise UserError(f"episodes_from lists {len(self.episode_seeds)} generations; "
-                                f"generation {generation} has no episode seed")
-            return self.episode_seeds[generation]
-        return own_episode_seed(self.seed, generation)
+        return episode_seed_of(self.episode_seeds, self.seed, generation)
 
     @property
     def population_size(self) -> int:
