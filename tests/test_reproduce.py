@@ -52,6 +52,25 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     assert main([*args, "claims=6"]) == 0
     assert (runs / "obstacle-seed0" / "history.csv").stat().st_mtime_ns == before
     assert "## Claim 7:" in report.read_text()
+    # measure=false rewrites the report from results.json: an edited discussion shows, no
+    # claim is measured again (results.json and the figures are left as they are)
+    (docs / "discussion.md").write_text("## What we learned\n\nedited notes\n")
+    kept = {p.name: p.stat().st_mtime_ns for p in docs.glob("fig*.png")}
+    measured = json.loads((docs / "results.json").read_text())
+    assert main([*args, "measure=false"]) == 0
+    text = report.read_text()
+    assert text.rstrip().endswith("edited notes")
+    assert all(f"## Claim {c}:" in text for c in range(1, 8))
+    assert {p.name: p.stat().st_mtime_ns for p in docs.glob("fig*.png")} == kept
+    assert json.loads((docs / "results.json").read_text()) == measured
+    # with nothing measured on the runs named, measure=false names the fix
+    err = _one_line_exit_2(["quick=true", "seeds=1", f"runs={runs}",
+                            f"docs={tmp_path / 'none'}", f"report={tmp_path / 'N.md'}",
+                            "measure=false"])
+    assert "drop measure=false" in err and not (tmp_path / "N.md").exists()
+    err = _one_line_exit_2(["quick=true", "seeds=1", f"runs={tmp_path / 'empty'}",
+                            f"docs={docs}", f"report={tmp_path / 'N.md'}", "measure=false"])
+    assert "not a finished run" in err and not (tmp_path / "empty" / "obstacle-seed0").exists()
 
 
 def _one_line_exit_2(args: list[str]) -> str:

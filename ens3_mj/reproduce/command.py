@@ -1,9 +1,11 @@
-"""`python -m ens3_mj.reproduce [seeds=3] [claims=1,2] [runs=DIR] [quick=false] [evolve_steps=N]`
+"""`python -m ens3_mj.reproduce [seeds=3] [claims=1,2] [runs=DIR] [quick=false] [measure=true]`
 
 Runs the paper's experiments (or reuses finished run directories under `runs=`), measures each
 claim of the paper with a number over every seed, and writes REPRODUCTION.md and the figures
 (docs/repro/*.png). `quick=true` runs a small version of everything (pipeline check only: its
 numbers say nothing about the paper) into runs=runs/repro-quick and REPRODUCTION-quick.md.
+`measure=false` measures nothing: it rewrites the report (after an edit of docs/repro/
+discussion.md, say) from the claims that results.json holds for the same finished runs.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ KEYS = dataclass_keys(
     Key("report", Path, help="the report", shown="REPRODUCTION.md, quick: REPRODUCTION-quick.md"),
     Key("evolve_steps", int, help="steps per evaluation during evolution (0 = the paper's 5000)",
         lo=0),
+    Key("measure", bool, help="measure the claims (false: rewrite the report from results.json "
+        "of the same finished runs, nothing evolved, measured or drawn)"),
 )
 
 
@@ -80,15 +84,20 @@ def main(argv: list[str]) -> int:
             elif int(k) not in s.claims:
                 print(f"claim {k}: measured on other runs earlier; left out (add it to claims=)",
                       file=sys.stderr)
-    for c in s.claims:
+    if not s.measure:
+        missing = [c for c in s.claims if c not in results]
+        if missing:
+            raise UserError(f"claims {','.join(map(str, missing))} have no measurement on these "
+                            f"runs in {cached}; drop measure=false to measure them")
+    for c in (s.claims if s.measure else ()):
         t0 = time.perf_counter()
         results[c] = {**CLAIMS[c].measure(runs, s), "runs": used[c]}
         print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
               file=sys.stderr)
     s.docs.mkdir(parents=True, exist_ok=True)
-    made = figures(runs["obstacle"], runs["light"], s) if runs["obstacle"] and runs["light"] \
-        else []
-    made += coverage_figure(results, s)
+    made = figures(runs["obstacle"], runs["light"], s) \
+        if s.measure and runs["obstacle"] and runs["light"] else []
+    made += coverage_figure(results, s) if s.measure else []
     if not made:
         made = sorted(p.name for p in s.docs.glob("fig*.png"))
     write_report(s, results, timings, made)

@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 from ..ens3.genome import Genome
+from ..errors import UserError
 from ..rundir import RunDir, run_name
 
 FULL = {"obstacle": {"generations": 200}, "light": {"generations": 50}}
@@ -24,7 +25,7 @@ class Settings:
     docs: Path = Path("docs/repro")
     report: Path = Path("REPRODUCTION.md")
     evolve_steps: int = 0  # steps per evaluation during evolution; 0 = the paper's 5000
-
+    measure: bool = True   # false: the report from results.json, no run evolved or measured
 
     @property
     def scale(self) -> dict[str, dict[str, int]]:
@@ -46,6 +47,9 @@ def ensure_run(task: str, seed: int, s: Settings) -> tuple[Path, float]:
     rd = RunDir(out)
     if rd.history_file.is_file() and len(rd.history_rows()) >= gens:
         return out, run_wall_seconds(out)
+    if not s.measure:
+        raise UserError(f"{out} is not a finished run ({gens} generations); measure=false only "
+                        "writes the report of finished runs: drop measure=false to evolve it")
     if rd.checkpoint.is_file():
         evolve(resume=out, overrides=[f"workers={s.workers}"])
     else:
