@@ -470,7 +470,8 @@ def element_history(run: str | Path, max_length: int = 3) -> dict[str, Any]:
     """Bistable elements in the best of every generation (genomes/gen_*.json) and in the last
     population (checkpoint.json): counts per generation, how many generations each element
     (the same neurons) stays in the best without a break, and the population's share of
-    individuals holding one."""
+    individuals holding one (ENS3 runs; NaN for NEAT and CMA-ES, whose checkpoint holds no
+    population of our genomes)."""
     rd = RunDir(run)
     gens = rd.generations()
     per_gen, spans, open_ = [], [], {}
@@ -486,8 +487,10 @@ def element_history(run: str | Path, max_length: int = 3) -> dict[str, Any]:
     spans += [end - s for s in open_.values()]
     pop_share = math.nan
     ck = rd.checkpoint_data()
-    if ck is not None:
-        pop = ck["state"]["population"]
+    # an ENS3 state lists its population as genomes in our format; NEAT's holds neat-python
+    # genomes and CMA-ES's a distribution, not individuals: no population share for them
+    pop = ck["state"].get("population") if ck is not None else None
+    if isinstance(pop, list) and all(isinstance(e, dict) and "genome" in e for e in pop):
         holds = [bool(bistable_elements(Genome.from_dict(e["genome"]), max_length)) for e in pop]
         pop_share = float(np.mean(holds)) if holds else math.nan
     return {"generations": gens, "per_generation": per_gen,

@@ -2,7 +2,8 @@
 
     python -m ens3_mj.compare                                   # 3 algorithms x 3 seeds x 2 tasks
     python -m ens3_mj.compare out=cmp seeds=0,1,2,3,4 transfer=0
-    python -m ens3_mj.compare out=/tmp/tiny steps=60 generations=2 population=4 starts=2
+    python -m ens3_mj.compare out=/tmp/tiny steps=60 generations=2 population=4 starts=2 \
+        horizons=60,150 transfer_starts=1 transfer=0.5
 
 Every key=value not in the table below goes to each evolve run (e.g. steps=, generations=,
 population=).
@@ -10,7 +11,21 @@ population=).
 The rules that make the comparison fair are in docs/algorithm.md ("Comparing algorithms"): the
 same evaluations (population x generations), the ENS3 run's episode seeds for NEAT and CMA-ES
 of the same seed (episodes_from), the same fitness, costs, weight bounds and biases.
-Writes DIR/COMPARISON.md, DIR/comparison.json, DIR/fig_fitness.png and DIR/fig_size.png.
+
+The final best of each run (the best of its last generation) is measured for the claims with
+the factor study's measures (ens3_mj.study.measured, the same code path as STUDY.md): coverage
+at two horizons and collisions from fresh starts, bistable elements in the best of every
+generation, light ring radius and direction of travel, dark turning radius intact and
+ablated, and the fitness ratio on the virtual Khepera (the twin robot) from several starts.
+The measure settings default to the `measure:` block of tasks/_study.yaml; the keys starts=,
+horizons=, dark_starts=, dark_steps=, transfer= and transfer_starts= override them. Each
+measurement is cached in the run folder (compare_metrics.json) and reused while the settings
+and the run's last generation are the same, so a rerun on finished runs neither evolves nor
+measures again.
+
+Writes DIR/COMPARISON.md (with DIR/discussion.md appended when there is one: a hand-written
+reading of the numbers, kept across reruns), DIR/comparison.json, DIR/fig_fitness.png and
+DIR/fig_size.png.
 """
 
 from __future__ import annotations
@@ -18,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -33,8 +49,9 @@ from .rundir import RunDir
 
 ALGORITHM_ORDER = ("ens3", "neat", "cmaes")
 COLORS = {"ens3": "tab:blue", "neat": "tab:orange", "cmaes": "tab:green"}
-METRIC_SEED = 10_000  # fresh starts for the claim metrics: seeds never drawn in evolution?
-# (episode seeds are uniform in [0, 2^31 - 1), so 10000.. is as fresh as any other range)
+#: The measurement of a run's final best, cached in its folder (study's cache format).
+METRICS_FILE = "compare_metrics.json"
+DISCUSSION = "discussion.md"
 
 
 @dataclass
@@ -44,9 +61,15 @@ class Args:
     algorithms: list[str] = field(default_factory=lambda: list(ALGORITHM_ORDER))
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     workers: int = 0
-    starts: int = 10
-    transfer: float = 30.0
+    # the measure settings: None takes the value of tasks/_study.yaml's measure: block
+    starts: int | None = None
+    horizons: list[int] | None = None
+    dark_starts: int | None = None
+    dark_steps: int | None = None
+    transfer: float | None = None
+    transfer_starts: int | None = None
     overrides: list[str] = field(default_factory=list)
+    command: str = "python -m ens3_mj.compare"
 
 
 def _known_tasks() -> list[str]:
@@ -71,9 +94,22 @@ KEYS = dataclass_keys(
     Key("seeds", int, help="master seeds (at least 3 for an interquartile range)", many=True,
         lo=0),
     Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
-    Key("starts", int, help="fresh starts for the claim metrics of each final best", lo=1),
-    Key("transfer", float, help="seconds on the virtual Khepera for the transfer ratio "
-        "(0: not measured)", lo=0.0),
+    Key("starts", int, help="fresh starts per final best for coverage and collisions "
+        "(measure.starts) and for the light ring (measure.light_starts)", lo=1,
+        shown="measure.starts of tasks/_study.yaml", example="10"),
+    Key("horizons", int, help="the two step counts at which coverage is read (one episode "
+        "of the longer per start, on after a contact)", many=True, lo=1,
+        shown="measure.horizons", example="5000,20000"),
+    Key("dark_starts", int, help="light: starts in the dark for the turning radius, intact "
+        "and without the proximity synapses", lo=1, shown="measure.dark_starts", example="3"),
+    Key("dark_steps", int, help="light: steps of each dark episode", lo=1,
+        shown="measure.dark_steps", example="2000"),
+    Key("transfer", float, help="seconds of each virtual-Khepera check (the twin robot) for "
+        "the transfer ratio (measure.transfer_duration; 0: not measured)", lo=0.0,
+        shown="measure.transfer_duration", example="10"),
+    Key("transfer_starts", int, help="virtual-Khepera checks per final best, from as many "
+        "starts: median and 10-90 % spread of the ratio (0: not measured)",
+        lo=0, shown="measure.transfer_starts", example="10"),
 )
 #: Keys compare sets itself for each run.
 PER_RUN = ("task", "seed", "algorithm", "resume", "episodes_from", "log")
@@ -87,7 +123,38 @@ def parse_args(argv: list[str]) -> Args:
         if key in PER_RUN:
             raise UserError(f"{key}= is set by compare for each run; use tasks=, seeds=, "
                             "algorithms= instead")
-    return settings_of(Args, parsed, overrides=parsed.extra)
+    h = parsed.values["horizons"]
+    if h is not None and (len(h) != 2 or h[0] >= h[1]):
+        raise UserError(f"horizons={','.join(map(str, h))} must be two step counts, the "
+                        "shorter first; give e.g. horizons=5000,20000")
+    return settings_of(Args, parsed, overrides=parsed.extra,
+                       command=shlex.join(["python", "-m", "ens3_mj.compare", *argv]))
+
+
+def measure_block() -> dict[str, Any]:
+    """The measure settings of the factor study (tasks/_study.yaml's `measure:` block)."""
+    from .paths import tasks_dir
+    from .study import load_grid, measure_settings
+
+    return measure_settings(load_grid(tasks_dir() / "_study.yaml"), {})
+
+
+def measure_of(a: Args) -> dict[str, Any]:
+    """The study's measure settings with compare's keys applied: starts= sets the fresh starts
+    of coverage and of the light ring; transfer=0 or transfer_starts=0 measures no transfer."""
+    m = measure_block()
+    if a.starts is not None:
+        m["starts"] = m["light_starts"] = int(a.starts)
+    if a.horizons is not None:
+        m["horizons"] = [int(x) for x in a.horizons]
+    for key in ("dark_starts", "dark_steps", "transfer_starts"):
+        if getattr(a, key) is not None:
+            m[key] = int(getattr(a, key))
+    if a.transfer is not None:
+        m["transfer_duration"] = float(a.transfer)
+    if not m["transfer_starts"] or not m["transfer_duration"]:
+        m["transfer_starts"], m["transfer_duration"] = 0, 0.0  # one spelling of "none"
+    return m
 
 
 # -- running -------------------------------------------------------------------------------
@@ -154,46 +221,28 @@ def ensure_run(a: Args, task: str, algorithm: str, seed: int, ens3_run: Path | N
 
 # -- measuring -----------------------------------------------------------------------------
 
-def claim_metrics(run: Path, task: str, a: Args) -> dict[str, Any]:
-    """The claim metrics ens3_mj.analysis offers, for the run's final best (best.json)."""
-    from .analysis import coverage, lamp_approach, self_excitatory
-    from .config import TaskSpec
-    from .evaluation import Rollout
+def claim_metrics(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, Any]:
+    """The study's claim metrics of the run's final best (the best of its last generation),
+    from compare_metrics.json when measured with `m` on that generation; the bistable
+    elements of every generation's best (element_history, no rollouts) for both experiments."""
+    from .analysis import element_history
+    from .study import cached_metrics, measured
 
-    rd = RunDir(run)
-    cfg = rd.load_config()
-    spec = TaskSpec.from_config(cfg)
-    genome = rd.best()
-    hyst = [x for x in self_excitatory(genome) if x.neuron in genome.hidden]
-    out: dict[str, Any] = {"hidden": genome.n_hidden, "synapses": genome.n_synapses,
-                           "self_excitatory_hidden": len(hyst),
-                           "bistable_hidden": sum(x.bistable is not None for x in hyst)}
-    seeds = [METRIC_SEED + k for k in range(a.starts)]
-    if spec.experiment == "obstacle":
-        res = Rollout(spec).run_starts(genome, seeds, trace=True)
-        out.update({"fresh_mean_fitness": float(np.mean([r.fitness for r in res])),
-                    "collisions": int(sum(r.collided for r in res)), "starts": len(res),
-                    "coverage": float(np.median([coverage(r.trace["pose"], spec.arena)
-                                                 for r in res]))})
+    if cached_metrics(run, experiment, m, METRICS_FILE) is not None:
+        print(f"reusing the measurement of {run.name}", flush=True)
     else:
-        res = Rollout(spec).run_starts(genome, seeds)
-        app = lamp_approach(genome, spec, a.starts, seed=METRIC_SEED)
-        out.update({"fresh_mean_fitness": float(np.mean([r.fitness for r in res])),
-                    "starts": len(app),
-                    "reach_fraction": sum(x.reached for x in app) / len(app),
-                    "mean_dist_2nd_half_m": float(np.mean([x.mean_distance_second_half
-                                                           for x in app]))})
-    out["transfer_ratio"] = math.nan
-    if a.transfer > 0 and task in ("obstacle", "light"):
-        from .transfer.check import check
-
-        rep = check(rd.best_file, task, port="virtual", seed=7, duration=a.transfer,
-                    baud=38400)
-        out["transfer_ratio"] = float(rep.fitness_ratio)
+        print(f"measuring {run.name}", flush=True)
+    out = dict(measured(run, experiment, m, file=METRICS_FILE))
+    el = element_history(run)
+    out.update({"bistable_last": el["per_generation"][-1],
+                "bistable_generations": el["generations_with"] / max(len(el["generations"]), 1),
+                "bistable_persistence": el["longest_persistence"],
+                "bistable_population": el["population_share"]})
     return out
 
 
-def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dict[str, Any]:
+def run_summary(run: Path, task: str, algorithm: str, seed: int, m: dict[str, Any]
+                ) -> dict[str, Any]:
     rd = RunDir(run)
     cfg = rd.load_config()
     hist = rd.read_history()
@@ -202,7 +251,10 @@ def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dic
     best = [r.best_fitness for r in hist]
     within = [b for b, e in zip(best, evals, strict=True) if e <= budget] or best[:1]
     return {
-        "run": run.name, "task": task, "algorithm": algorithm, "seed": seed,
+        "run": run.name, "task": task, "experiment": str(cfg["experiment"]),
+        "algorithm": algorithm, "seed": seed,
+        "population": int(cfg["population"]), "generations": int(cfg["generations"]),
+        "steps": int(cfg["steps"]),
         "budget": budget, "evaluations": evals[-1], "cum_evaluations": evals,
         "best_fitness": best, "best_hidden": [r.best_hidden for r in hist],
         "best_synapses": [r.best_synapses for r in hist],
@@ -210,7 +262,7 @@ def run_summary(run: Path, task: str, algorithm: str, seed: int, a: Args) -> dic
         "mean_synapses": [r.mean_synapses for r in hist],
         "best_within_budget": max(within), "last_best_within_budget": within[-1],
         "wall_s": rd.wall_seconds(),
-        "claims": claim_metrics(run, task, a),
+        "claims": claim_metrics(run, str(cfg["experiment"]), m),
     }
 
 
@@ -291,14 +343,100 @@ def figures(summaries: list[dict[str, Any]], a: Args) -> None:
     plt.close(fig)
 
 
-def report(summaries: list[dict[str, Any]], a: Args, started: str, elapsed: float) -> str:
+#: The claim columns per experiment: (key in the metrics, heading, digits).
+CLAIMS = {
+    "obstacle": [("best_F1", "F1 of the final best", 0), ("coverage_short", "coverage {h0}", 2),
+                 ("coverage_long", "coverage {h1}", 2), ("collisions", "collisions / {n}", 0),
+                 ("clearance_m", "wall distance m", 3),
+                 ("backwards_obstacle", "backwards share", 2)],
+    "light": [("best_F2", "F2 of the final best", 0), ("ring_radius_m", "light ring radius m", 3),
+              ("reach_fraction", "reach fraction", 2), ("backwards_light", "backwards share", 2),
+              ("dark_radius_m", "dark radius m", 3),
+              ("ablated_dark_radius_m", "dark radius ablated m", 3)],
+}
+BISTABLE = [("bistable_last", "bistable (final best)", 0),
+            ("bistable_generations", "gens with bistable", 2),
+            ("bistable_persistence", "longest persistence (gens)", 0),
+            ("bistable_population", "population share", 2)]
+
+
+def _claim_columns(experiment: str, m: dict[str, Any]) -> list[tuple[str, str, int]]:
+    cols = [*CLAIMS[experiment], *BISTABLE]
+    if experiment == "obstacle":
+        cols.append(("bistable_driven", "driven through hysteresis", 0))
+    cols.append((f"transfer_{experiment}", "transfer ratio", 2))
+    h0, h1 = m["horizons"]
+    return [(k, h.format(h0=h0, h1=h1, n=m["starts"]), d) for k, h, d in cols]
+
+
+def _num(v: Any, digits: int) -> str:
+    if v is None or (isinstance(v, float) and v != v):
+        return "n/m"
+    return f"{float(v):.{digits}f}"
+
+
+def _seeds(values: list[Any], digits: int) -> str:
+    """The median over seeds and, in brackets, each seed's value (seed order)."""
+    med = _q([float(v) for v in values if v is not None])[0]
+    if med != med:
+        return "n/m"
+    each = ", ".join(_num(v, digits) for v in values)
+    return f"{_num(med, digits)} ({each})" if len(values) > 1 else _num(med, digits)
+
+
+def _scale(summaries: list[dict[str, Any]], tasks: list[str]) -> list[str]:
+    out = []
+    for task in tasks:
+        runs = [s for s in summaries if s["task"] == task]
+        if runs:
+            r = runs[0]
+            ens3 = [s["evaluations"] for s in runs if s["algorithm"] == "ens3"]
+            more = (f" (ENS3 used {_fmt(ens3, 0)} with its fluctuating population)"
+                    if ens3 else "")
+            out.append(f"{task}: population {r['population']} x {r['generations']} generations "
+                       f"x {r['steps']} steps, a budget of {r['budget']} evaluations per run"
+                       f"{more}")
+    return out
+
+
+def measure_text(m: dict[str, Any]) -> str:
+    """The measure settings as the report states them."""
+    h0, h1 = m["horizons"]
+    transfer = (f"median robot/simulation fitness ratio over {m['transfer_starts']} "
+                f"virtual-Khepera checks (the twin robot) of {m['transfer_duration']:g} s, "
+                "each from its own start (per run also the 10-90 % spread)"
+                if m["transfer_starts"] else "not measured (transfer=0)")
+    return (f"coverage of the free 5 cm cells at {h0} and {h1} steps and collisions from "
+            f"{m['starts']} fresh starts (one episode of {h1} steps per start that runs on "
+            "after a contact; wall distance and backwards share from the same episodes); "
+            "bistable elements = positive self-loops with w > 1 and two- and three-neuron "
+            "loops with gain > 1 (analysis.bistable_elements) in the best of every generation: "
+            "in the final best, the share of generations whose best holds one, the longest "
+            "run of generations one element stays, the share of the last population holding "
+            "one (ENS3 only: the NEAT and CMA-ES checkpoints hold no population of networks); "
+            f"light ring radius = median over {m['light_starts']} starts of the mean lamp "
+            f"distance in the second half; dark radius = median turning radius over "
+            f"{m['dark_starts']} starts of {m['dark_steps']} steps without a lamp, intact and "
+            f"with the proximity synapses removed; transfer = {transfer}")
+
+
+def report(summaries: list[dict[str, Any]], a: Args, m: dict[str, Any], started: str,
+           elapsed: float) -> str:
     from .bench import cpu_model
 
     lines = ["# ENS3, NEAT and CMA-ES on the same tasks", "",
-             f"Written by `python -m ens3_mj.compare` ({started}; {cpu_model()}, {os.cpu_count()} "
-             f"cores). Runs: `{a.out / 'runs'}`; tasks {', '.join(a.tasks)}; seeds "
-             f"{', '.join(map(str, a.seeds))}; extra settings: "
+             "**Scale:** " + "; ".join(_scale(summaries, a.tasks)) + f". Seeds "
+             f"{', '.join(map(str, a.seeds))}; algorithms {', '.join(a.algorithms)} "
+             f"({len(summaries)} runs).", "",
+             f"**Command:** `{a.command}`", "",
+             f"Written on {started} ({cpu_model()}, {os.cpu_count()} cores). Runs: "
+             f"`{a.out / 'runs'}`; settings passed to every run: "
              f"{' '.join(a.overrides) or 'none (the tasks defaults)'}.", "",
+             "**Measure settings** (tasks/_study.yaml's `measure:` block, the study's, with "
+             "this command's starts=, horizons=, dark_starts=, dark_steps=, transfer=, "
+             f"transfer_starts=): `{json.dumps(m, sort_keys=True)}`. Every final best (the best "
+             "of the run's last generation, genomes/gen_LAST.json, as STUDY.md measures it) is "
+             "measured with ens3_mj.study's measures: " + measure_text(m) + ".", "",
              "Fairness (docs/algorithm.md, \"Comparing algorithms\"): every algorithm gets the "
              "same budget of population x generations evaluations (ENS3's population "
              "fluctuates at or above its target, so it uses a few more; the budget columns "
@@ -308,87 +446,105 @@ def report(summaries: list[dict[str, Any]], a: Args, started: str, elapsed: floa
              "NEAT: neat-python 2.0.0 (`neat:` section). CMA-ES: cmaes 0.13.1 over a fixed, "
              "fully recurrent network (`cmaes:` section; inputs feed every output and hidden "
              "neuron, which all feed each other).", "",
+             "## Best fitness against evaluations", "",
+             "Best of each generation (one episode per evaluation, the generation's episode "
+             "seed; history.csv) against the cumulative evaluations: median and interquartile "
+             "range over seeds.", "",
              "![best fitness against evaluations](fig_fitness.png)", "",
+             "## Network size over generations", "",
+             "Hidden neurons and synapses of the best of each generation: median and "
+             "interquartile range over seeds.", "",
              "![network size over generations](fig_size.png)", ""]
     for task in a.tasks:
         runs = [s for s in summaries if s["task"] == task]
         if not runs:
             continue
-        lines += [f"## {task}", "",
-                  "Medians over seeds with [first, third quartile]. Fitness columns from "
-                  "history.csv (one episode per evaluation, the generation's episode seed); "
-                  f"the claim metrics re-run the final best (best.json) from {a.starts} fresh "
-                  "starts.", ""]
-        obstacle = runs[0]["claims"].get("collisions") is not None
-        head = ["algorithm", "runs", "evaluations", "budget", "best within budget",
-                "last best within budget", "hidden", "synapses", "bistable hidden",
-                "fresh-start fitness"]
-        head += (["collisions / starts", "coverage"] if obstacle
-                 else ["reach fraction", "mean distance 2nd half (m)"])
-        head += ["transfer ratio", "wall time per run (s)"]
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for algo in a.algorithms:
+        exp = runs[0]["experiment"]
+        algos = [x for x in a.algorithms if any(s["algorithm"] == x for s in runs)]
+        lines += [f"## {task}", "", "### Fitness, size and cost", "",
+                  "Medians over seeds with [first, third quartile]; hidden and synapses of the "
+                  "final best; wall time = evolution (timing.csv); measure time = what measuring "
+                  "the claim metrics below took when it was done (a rerun reuses "
+                  "compare_metrics.json).", "",
+                  "| algorithm | runs | evaluations | budget | best within budget | last best "
+                  "within budget | hidden | synapses | wall time per run (s) | measure time "
+                  "per run (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for algo in algos:
             mine = [s for s in runs if s["algorithm"] == algo]
-            if not mine:
-                continue
-            c = [s["claims"] for s in mine]
-            row = [algo, str(len(mine)), _fmt([s["evaluations"] for s in mine], 0),
-                   str(mine[0]["budget"]), _fmt([s["best_within_budget"] for s in mine]),
-                   _fmt([s["last_best_within_budget"] for s in mine]),
-                   _fmt([x["hidden"] for x in c], 0), _fmt([x["synapses"] for x in c], 0),
-                   _fmt([x["bistable_hidden"] for x in c], 0),
-                   _fmt([x["fresh_mean_fitness"] for x in c])]
-            if obstacle:
-                row += [f"{sum(x['collisions'] for x in c)} / {sum(x['starts'] for x in c)}",
-                        _fmt([x["coverage"] for x in c], 2)]
-            else:
-                row += [_fmt([x["reach_fraction"] for x in c], 2),
-                        _fmt([x["mean_dist_2nd_half_m"] for x in c], 3)]
-            row += [_fmt([x["transfer_ratio"] for x in c], 2), _fmt([s["wall_s"] for s in mine])]
-            lines.append("| " + " | ".join(row) + " |")
-        lines += ["", "Per run:", "", "| run | evaluations | best within budget | hidden | "
-                  "synapses | bistable | fresh-start fitness | wall s |", "|---|---|---|---|---|"
-                  "---|---|---|"]
+            lines.append("| " + " | ".join([
+                algo, str(len(mine)), _fmt([s["evaluations"] for s in mine], 0),
+                str(mine[0]["budget"]), _fmt([s["best_within_budget"] for s in mine]),
+                _fmt([s["last_best_within_budget"] for s in mine]),
+                _fmt([s["best_hidden"][-1] for s in mine], 0),
+                _fmt([s["best_synapses"][-1] for s in mine], 0),
+                _fmt([s["wall_s"] for s in mine], 0),
+                _fmt([s["claims"].get(f"measure_s_{exp}", math.nan) for s in mine], 0)]) + " |")
+        cols = _claim_columns(exp, m)
+        lines += ["", "### Claim metrics of the final bests", "",
+                  "Median over seeds (each seed's value in brackets, seeds "
+                  f"{', '.join(str(s['seed']) for s in runs if s['algorithm'] == algos[0])}); "
+                  "n/m: not measured.", "",
+                  "| algorithm | runs | " + " | ".join(h for _, h, _ in cols) + " |",
+                  "|---|---|" + "---|" * len(cols)]
+        for algo in algos:
+            mine = [s for s in runs if s["algorithm"] == algo]
+            lines.append(f"| {algo} | {len(mine)} | " + " | ".join(
+                _seeds([s["claims"].get(k) for s in mine], d) for k, _, d in cols) + " |")
+        lines += ["", "### Per run", "",
+                  "| run | evaluations | best within budget | hidden | synapses | "
+                  + " | ".join(h for _, h, _ in cols) + " | transfer 10-90 % | wall s | "
+                  "measure s |", "|---|---|---|---|---|" + "---|" * len(cols) + "---|---|---|"]
         for s in runs:
             c = s["claims"]
-            lines.append(f"| {s['run']} | {s['evaluations']} | {s['best_within_budget']:.1f} "
-                         f"| {c['hidden']} | {c['synapses']} | {c['bistable_hidden']} | "
-                         f"{c['fresh_mean_fitness']:.1f} | {s['wall_s']:.0f} |")
+            spread = c.get(f"transfer_{exp}_p10_p90") or [math.nan, math.nan]
+            lines.append(
+                f"| {s['run']} | {s['evaluations']} | {s['best_within_budget']:.1f} | "
+                f"{s['best_hidden'][-1]} | {s['best_synapses'][-1]} | "
+                + " | ".join(_num(c.get(k), d) for k, _, d in cols)
+                + f" | {_num(spread[0], 2)}-{_num(spread[1], 2)} | {s['wall_s']:.0f} | "
+                f"{_num(c.get(f'measure_s_{exp}'), 0)} |")
         lines.append("")
     total = sum(s["wall_s"] for s in summaries)
+    measuring = sum(s["claims"].get(f"measure_s_{s['experiment']}", 0.0) for s in summaries)
     lines += [f"Evolution wall time of all {len(summaries)} runs: {total:.0f} s "
-              f"({total / 3600:.2f} h); this compare command took {elapsed:.0f} s in all "
-              "(runs it reused cost nothing; the claim metrics and transfer checks included).",
-              ""]
+              f"({total / 3600:.2f} h); measuring their final bests took {measuring:.0f} s "
+              f"when it was done; this compare command took {elapsed:.0f} s in all (reused "
+              "runs and measurements cost nothing).", ""]
+    notes = a.out / DISCUSSION  # the hand-written reading of the numbers, kept across reruns
+    if notes.is_file():
+        lines += [notes.read_text().rstrip(), ""]
     return "\n".join(lines)
 
 
 def main(argv: list[str]) -> int:
     if wants_help(argv):
-        emit(__doc__.rstrip() + "\n\n" + key_table(KEYS))  # ends quietly in a pipe (| head)
-        return 0
+        m = measure_block()
+        emit(__doc__.rstrip() + "\n\n" + key_table(KEYS) + "\n\nmeasure settings by default "
+             "(tasks/_study.yaml measure:): " + ", ".join(f"{k}={v}" for k, v in m.items()))
+        return 0  # ends quietly in a pipe (| head)
     from .ens3.genome import atomic_write_text
 
     a = parse_args(argv)
+    m = measure_of(a)  # the grid file read before anything runs
     started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     t0 = time.perf_counter()
+    algos = sorted(a.algorithms, key=lambda x: ALGORITHM_ORDER.index(x))
+    if "ens3" not in algos:
+        raise UserError("algorithms= must include ens3: NEAT and CMA-ES take its episode seeds")
     a.out.mkdir(parents=True, exist_ok=True)
     summaries = []
     for task in a.tasks:
         for seed in a.seeds:
             ens3_run = None
-            algos = sorted(a.algorithms, key=lambda x: ALGORITHM_ORDER.index(x))
-            if "ens3" not in algos:
-                raise UserError("algorithms= must include ens3: NEAT and CMA-ES take its "
-                                "episode seeds")
             for algo in algos:
                 run = ensure_run(a, task, algo, seed, ens3_run if algo != "ens3" else None)
                 if algo == "ens3":
                     ens3_run = run
-                summaries.append(run_summary(run, task, algo, seed, a))
+                summaries.append(run_summary(run, task, algo, seed, m))
     figures(summaries, a)
-    atomic_write_text(a.out / "comparison.json", json.dumps(summaries, indent=1) + "\n")
-    atomic_write_text(a.out / "COMPARISON.md", report(summaries, a, started,
+    atomic_write_text(a.out / "comparison.json", json.dumps(
+        {"command": a.command, "measure": m, "runs": summaries}, indent=1) + "\n")
+    atomic_write_text(a.out / "COMPARISON.md", report(summaries, a, m, started,
                                                       time.perf_counter() - t0))
     print(f"wrote {a.out / 'COMPARISON.md'}", file=sys.stderr)
     return 0

@@ -301,10 +301,11 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
             "twin_light": tr.twin}
 
 
-def measured(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, Any]:
-    """The run's claim metrics, from study_metrics.json when it was measured the same way on
-    the same last generation."""
-    f = run / "study_metrics.json"
+def cached_metrics(run: Path, experiment: str, m: dict[str, Any],
+                   file: str = "study_metrics.json") -> dict[str, Any] | None:
+    """The run's claim metrics from `file` in the run folder when they were measured with the
+    settings `m` on the run's last generation; None when they must be measured (again)."""
+    f = run / file
     last = RunDir(run).generations()[-1]
     if f.is_file():
         try:
@@ -312,11 +313,21 @@ def measured(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, Any]:
             if old.get("measure") == m and old["metrics"][f"generation_{experiment}"] == last:
                 return old["metrics"]
         except (json.JSONDecodeError, KeyError, TypeError):
-            pass  # measured again below
+            pass  # measured again
+    return None
+
+
+def measured(run: Path, experiment: str, m: dict[str, Any],
+             file: str = "study_metrics.json") -> dict[str, Any]:
+    """The run's claim metrics, from `file` (study_metrics.json) when it was measured the same
+    way on the same last generation (compare keeps its own file beside the run)."""
+    old = cached_metrics(run, experiment, m, file)
+    if old is not None:
+        return old
     t0 = time.perf_counter()
     metrics = (measure_obstacle if experiment == "obstacle" else measure_light)(run, m)
     metrics[f"measure_s_{experiment}"] = round(time.perf_counter() - t0, 1)
-    atomic_write_text(f, json.dumps({"measure": m, "metrics": metrics}, indent=1))
+    atomic_write_text(run / file, json.dumps({"measure": m, "metrics": metrics}, indent=1))
     return metrics
 
 
