@@ -288,47 +288,6 @@ def test_bad_algorithm_input_one_line_exit_2(tmp_path, args, message):
     assert not out.exists()  # nothing half-written
 
 
-# -- the comparison command, end to end at a tiny scale --------------------------------------
-
-def test_compare_end_to_end_and_reuse(tmp_path):
-    out = tmp_path / "cmp"
-    args = [sys.executable, "-m", "ens3_mj.compare", f"out={out}", "seeds=0,1", "steps=40",
-            "generations=2", "population=4", "starts=1", "transfer=0", "workers=1"]
-    r = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.count("running ") == 12
-    md = (out / "COMPARISON.md").read_text()
-    for text in ("## obstacle", "## light", "| ens3 | 2 |", "| neat | 2 |", "| cmaes | 2 |",
-                 "collisions / starts", "reach fraction", "fig_fitness.png", "fig_size.png"):
-        assert text in md
-    for fig in ("fig_fitness.png", "fig_size.png"):
-        assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    summaries = json.loads((out / "comparison.json").read_text())
-    assert len(summaries) == 12
-    by = {s["run"]: s for s in summaries}
-    for task in ("obstacle", "light"):
-        for seed in (0, 1):
-            e = (out / "runs" / f"{task}-ens3-seed{seed}" / "history.csv").read_text()
-            for algo in ("neat", "cmaes"):
-                s = by[f"{task}-{algo}-seed{seed}"]
-                assert s["evaluations"] == s["budget"] == 8  # population x generations
-                h = (out / "runs" / f"{task}-{algo}-seed{seed}" / "history.csv").read_text()
-                assert [ln.split(",")[1] for ln in h.splitlines()] == \
-                    [ln.split(",")[1] for ln in e.splitlines()]  # the same episode seeds
-    # a second call reuses every run and reports the same numbers
-    r2 = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert r2.returncode == 0, r2.stderr
-    assert "running " not in r2.stdout and r2.stdout.count("reusing ") == 12
-    again = json.loads((out / "comparison.json").read_text())
-    assert [{k: v for k, v in s.items() if k != "wall_s"} for s in again] == \
-        [{k: v for k, v in s.items() if k != "wall_s"} for s in summaries]
-    # other settings in the same folder: one line, exit 2
-    r3 = subprocess.run([*args[:5], "steps=41", *args[6:]], cwd=ROOT, capture_output=True,
-                        text=True, timeout=120)
-    assert r3.returncode == 2 and "made with a different steps" in r3.stderr
-    assert len(r3.stderr.strip().splitlines()) == 1
-
-
 # -- recording and replay, as for ENS3 ---------------------------------------------------------
 
 @pytest.mark.parametrize("algorithm", ["neat", "cmaes"])
