@@ -2,8 +2,8 @@
 
     python -m ens3_mj.compare                                   # 3 algorithms x 3 seeds x 2 tasks
     python -m ens3_mj.compare out=cmp seeds=0,1,2,3,4 transfer=0
-    python -m ens3_mj.compare out=/tmp/tiny steps=60 generations=2 population=4 starts=2 \
-        horizons=60,150 transfer_starts=1 transfer=0.5
+    python -m ens3_mj.compare out=/tmp/tiny steps=60 generations=2 population=4 starts=2
+    python -m ens3_mj.compare out=cmp horizons=5000,20000 transfer_starts=10 transfer=10
 
 Every key=value not in the table below goes to each evolve run (e.g. steps=, generations=,
 population=).
@@ -439,9 +439,10 @@ def report(summaries: list[dict[str, Any]], a: Args, m: dict[str, Any], started:
              "measured with ens3_mj.study's measures: " + measure_text(m) + ".", "",
              "Fairness (docs/algorithm.md, \"Comparing algorithms\"): every algorithm gets the "
              "same budget of population x generations evaluations (ENS3's population "
-             "fluctuates at or above its target, so it uses a few more; the budget columns "
-             "read every curve at the budget), NEAT and CMA-ES of seed S are evaluated on the "
-             "episode seeds (start poses, sensor and motion noise) of the ENS3 run of seed S, "
+             "fluctuates about its target, so it uses a few more or fewer: the evaluations "
+             "column; the budget columns read every curve at the budget), NEAT and CMA-ES "
+             "of seed S are evaluated on the episode seeds (start poses, sensor and motion "
+             "noise) of the ENS3 run of seed S, "
              "and all three see the same fitness, costs, weight bound and biases.", "",
              "NEAT: neat-python 2.0.0 (`neat:` section). CMA-ES: cmaes 0.13.1 over a fixed, "
              "fully recurrent network (`cmaes:` section; inputs feed every output and hidden "
