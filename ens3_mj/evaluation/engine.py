@@ -34,6 +34,7 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from ..config import TaskSpec
@@ -222,8 +223,31 @@ class Lockstep(SplitOrder, LaggedOrder):
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
         # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
         self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
+        # the lagged order steps every robot's state row in one mujoco.batch.Batch (made on
+        # the first episode; `_step_lagged`); False: one MjData per robot (`_step_lagged_loop`)
+        self._batched = True
+        self._bt: mujoco.batch.Batch | None = None
         self._resize(0, 2)
         self.free.append(self._new_slot())
+
+    def _batch_rows(self, rows: int) -> None:
+        """A Batch of at least `rows` simulations (one thread: a worker process is one core),
+        made or grown keeping the rows in use, and its live arrays."""
+        old = self._bt
+        if old is not None and old.nsim >= rows:
+            return
+        n = max(rows, self.capacity)
+        self._bt = b = mujoco.batch.Batch(self.model, nsim=n, nthread=1)
+        if old is not None:
+            b.state[:old.nsim] = old.state
+            b.warning[:old.nsim] = old.warning
+        self._bstate, self._bwarn = b.state, b.warning
+        self._bctrl, self._bqpos = b.bind("ctrl"), b.bind("qpos")
+        self._bsensor = b.bind("sensordata")[:, self.episode.sensors._ray_slice]
+        lamp = self.episode.lamp_mocap
+        self._bmocap = b.bind("mocap_pos")[:, lamp] if lamp >= 0 else None
+        self._bflags = b.expand("opt.disableflags")  # sensors on for the sensing substep
+        self._loop = None
 
     def _robot_root(self) -> int:
         """The body that carries the robot's free joint (its position is qpos[adr:adr+3])."""
@@ -386,6 +410,10 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._deadline.setdefault(s.deadline, []).append(i)
         self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
         s.rec = None
+        if self._lagged and self._batched:  # the episode's state into its row of the batch
+            self._batch_rows(i + 1)
+            mujoco.mj_getState(self.model, d, self._bstate[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+            self._bwarn[i] = 0
         if job.trace:
             self._tracing += 1
             s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
@@ -404,7 +432,9 @@ class Lockstep(SplitOrder, LaggedOrder):
         if not act:
             return []
         if self._lagged:
-            return self._step_lagged(act)
+            if self._batched:
+                return self._step_lagged(act)
+            return self._step_lagged_loop(act)
         return self._step_split(act)
 
     def _network(self, act: list[int]) -> None:

@@ -9,13 +9,18 @@ from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+from mujoco.batch import SimulationError
 
 from ..episode import step_reward
 from ._cfuncs import _concat
 from .results import RolloutResult, log
 
 if TYPE_CHECKING:
-    from .engine import Lockstep
+    from .engine import Lockstep, _Slot
+
+_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
+_isnan = getattr(np.isnan, "_implementation", np.isnan)
+_copyto = getattr(np.copyto, "_implementation", np.copyto)
 
 
 class LaggedOrder:
@@ -29,7 +34,8 @@ class LaggedOrder:
         self._A[i] = 0.0  # so the idle row stays finite once the episode has ended
         self.slots[i].failed = True
 
-    def _step_lagged(self: Lockstep, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+    def _step_lagged_loop(self: Lockstep, act: list[int]
+                          ) -> list[tuple[Hashable, RolloutResult]]:
         """The network, physics and sensing of one control step in two MuJoCo calls per robot.
 
         The split order (`_step_split`) ends a control step with a sensing `mj_step1` at the new
@@ -190,3 +196,224 @@ class LaggedOrder:
                         else ep.ir.readings(r))
                 s.rec["proximity"].append(last[0])
         return self._finish(act, finish)
+
+    def _step_lagged(self: Lockstep, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
+        """The lagged order with the physics of the whole batch in `mujoco.batch.Batch` calls.
+
+        The same C calls on the same states as `_step_lagged_loop` (per robot: `mj_step` with
+        sensors on, whose `mj_step1` casts the rays at p(t), then `substeps - 1` steps with
+        sensors off), but one Batch call steps every active robot (the library guarantees
+        results bit-identical to one MjData per simulation). Each robot's state lives in its
+        row of the batch (`mjSTATE_INTEGRATION`). A robot whose last substep starts outside a
+        `SafeGrid` safe cell takes that substep on its own MjData instead, so that its contact
+        list (which a Batch does not return) is there to test. The wheel commands and motion
+        noise are the split order's elementwise numpy (the same operations as the loop's
+        Python floats). Failures are read from the batch's per-simulation warning counters.
+        """
+        m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
+        b = self._bt
+        self._network(act)
+        c0 = 1 + self.n_in
+        motors = self._S[:, c0:c0 + 2]
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        ended: list[int] = []
+        if _isnan(speed).any():  # NaN network outputs (tanh never gives inf)
+            nan = _isnan(speed).any(axis=1)
+            for i in act:
+                if nan[i]:
+                    self._fail_row(i)
+                    speed[i] = 0.0  # rint(0 * max_speed)
+                    ended.append(i)
+        cmd = self._motion_noise(act, speed)
+        self._cmd = cmd
+        nr = cmd.shape[0]
+        self._bctrl[:nr] = cmd
+        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
+        if self._lamp_table:
+            for i in act:
+                self._bmocap[i] = self._lamp_table[tl[i]]
+        loop = self._loop
+        if loop is None:
+            full = act == list(range(b.nsim))
+            self._loop = loop = (None if full else np.array(act, dtype=np.int32),)
+        ids = loop[0]
+        more = ep.substeps - 1
+        warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
+        flags = self._bflags
+        skip: set[int] = set()  # rows that take no further physics this step
+        flags[:] = ms.opt.disableflags
+        try:
+            b.step(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+        except SimulationError as exc:
+            skip.update(self._batch_failed(exc, ended))
+        _copyto(self._rays, self._bsensor[:nr])  # the rays of p(t)
+        if warn[:, 3:6, 1].any():
+            for i in act:
+                w = warn[i, :, 1]
+                s = slots[i]
+                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
+                    s.failed, s.fail_at = True, tl[i]
+                    ended.append(i)
+                    skip.add(i)
+                elif w[5]:  # it ends after this step; like the split order, its physics and
+                    s.failed = True  # collision test go on until then
+                    ended.append(i)
+        flags[:] = m.opt.disableflags
+        if more > 1:
+            rows = ids if not skip else np.array([i for i in act if i not in skip], np.int32)
+            try:
+                b.step(rows, more - 1)
+            except SimulationError as exc:
+                skip.update(self._batch_failed(exc, ended))
+        # the contacts tested below are found at the start of the last substep: where the
+        # robot is then decides whether its last substep runs on its own MjData
+        q = self._bqpos
+        xa = ep.qpos_adr
+        xs, ys = q[:, xa].tolist(), q[:, xa + 1].tolist()
+        grid = self._grid
+        cells, gn, gx0, ginv, lo, hi = grid.cells, grid.n, grid.x0, grid.inv, grid.lo, grid.hi
+        own: list[int] = []
+        for i in act:
+            if slots[i].collided or i in skip:
+                continue
+            x, y = xs[i], ys[i]
+            if (lo < x < hi and lo < y < hi  # SafeGrid.safe, inline
+                    and cells[int((x - gx0) * ginv) * gn + int((y - gx0) * ginv)] == 1):
+                continue
+            own.append(i)
+        if own or skip:
+            out = skip.union(own)
+            rows = np.array([i for i in act if i not in out], np.int32)
+        else:
+            rows = ids
+        if rows is None or len(rows):
+            try:
+                b.step(rows, 1)
+            except SimulationError as exc:
+                skip.update(self._batch_failed(exc, ended))
+            if warn[:, 3:6, 1].any():
+                for i in (act if rows is None else rows.tolist()):
+                    w = warn[i, :, 1]
+                    if w[3] or w[4] or w[5]:
+                        slots[i].failed = True
+                        ended.append(i)
+        if own:
+            ended += self._own_substep(own)
+        tc = self._common_t()
+        t = self._t  # (still this step's t: it advances below)
+        # the readings of p(t), from the casts of this step's first mj_step1
+        if len(self._seeds) == 1:
+            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
+            if gain is None:
+                self._prox = ep.ir.readings(self._rays)
+            elif tc is not None:  # one row of gains for all (broadcast: the same products)
+                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
+            else:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
+        else:
+            self._prox = self._prox_mixed(act, t)
+        if self._latency == 1:
+            pass  # the next network reads self._prox itself (`_observed`)
+        elif tc is not None:
+            self._hprox[:, tc % (self._latency + 1)] = self._prox
+        else:
+            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
+        self._t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        reward = step_reward(False, ep.weights, motors, self._light)
+        self._fitness += reward
+        if self._tracing:
+            for i in act:
+                s = slots[i]
+                if s.rec is not None:
+                    self._pull(i, s)
+                    mujoco.mj_kinematics(m, s.data)  # the lamps' xpos, as after the step
+                    if tl[i]:  # p(0)'s readings came with the reset
+                        s.rec["proximity"].append(self._prox[i].copy())
+                    self._record(s, i, motors[i], reward[i], prox=False)
+        if not ended:
+            return []
+        # an episode that ends gets the split order's last, sensing mj_step1 at its new pose,
+        # on its own MjData (which then holds the episode's final state)
+        finish = sorted(set(ended))
+        for i in finish:
+            s = slots[i]
+            if s.job is None:
+                continue
+            self._pull(i, s)
+            warn[i] = 0  # the row starts clean when the slot takes its next episode
+            if s.failed:
+                continue
+            try:
+                mujoco.mj_step1(ms, s.data)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                continue
+            w = s.wmv
+            if w[3] or w[4] or w[5]:
+                s.failed = True
+            elif s.rec is not None:
+                tn = int(self._t[i])
+                _, gain, offset, _ = self._tables[s.job.seed]
+                r = s.rays[None]
+                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                        else ep.ir.readings(r))
+                s.rec["proximity"].append(last[0])
+        return self._finish(act, finish)
+
+    def _pull(self: Lockstep, i: int, s: _Slot) -> None:
+        """Row `i`'s state into its slot's MjData, warnings cleared (as after its reset)."""
+        mujoco.mj_setState(self.model, s.data, self._bstate[i], _INTEGRATION)
+        w = s.wmv
+        w[3] = w[4] = w[5] = 0
+
+    def _own_substep(self: Lockstep, own: list[int]) -> list[int]:
+        """The last substep of the rows `own` on their own MjData, then the collision test on
+        its contact list (as the loop does); the state goes back into the batch. Returns the
+        rows that end."""
+        m, ep, slots, state = self.model, self.episode, self.slots, self._bstate
+        obstacle = ep.obstacle_flags
+        floor_first = self._floor_first
+        term = self.spec.terminate_on_collision
+        ended: list[int] = []
+        for i in own:
+            s = slots[i]
+            d = s.data
+            self._pull(i, s)
+            try:
+                mujoco.mj_step(m, d, 1)
+            except mujoco.FatalError as exc:
+                log.warning("MuJoCo error in a rollout: %s", exc)
+                s.failed = True
+                ended.append(i)
+                continue
+            finally:
+                mujoco.mj_getState(m, d, state[i], _INTEGRATION)
+            w = s.wmv
+            if w[3] or w[4] or w[5]:
+                s.failed = True
+                ended.append(i)
+            if not d.ncon:
+                continue
+            con = d.contact
+            # a floor contact has the floor (a plane, the lowest geom type) as geom1
+            if floor_first and not any(con.geom1.tolist()):
+                continue
+            s.collided = any(obstacle[a] or obstacle[b] for a, b in con.geom.tolist())
+            if s.collided and term:
+                ended.append(i)
+        return ended
+
+    def _batch_failed(self: Lockstep, exc: SimulationError, ended: list[int]) -> list[int]:
+        """The rows where MuJoCo raised in a Batch call: they fail now (their state is the one
+        before the call) and end after this step."""
+        rows = [int(i) for i in exc.ids]
+        for i in rows:
+            log.warning("MuJoCo error in a rollout: %s", self._bt.error(i))
+            self.slots[i].failed = True
+            ended.append(i)
+        return rows
