@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 from mujoco.batch import SimulationError
+from mujoco.batch import _ids as _batch_ids
 
 from ..episode import step_reward
 from ._cfuncs import _concat
@@ -21,6 +22,17 @@ if TYPE_CHECKING:
 _INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
 _isnan = getattr(np.isnan, "_implementation", np.isnan)
 _copyto = getattr(np.copyto, "_implementation", np.copyto)
+
+
+def _ids(rows: list[int], nsim: int) -> np.ndarray | None:
+    """Batch ids of the sorted rows `rows` (None: all), checked as `Batch.step` would."""
+    return _batch_ids(np.asarray(rows, dtype=np.int32), nsim) if rows != list(range(nsim)) \
+        else None
+
+
+def _rows(rows: list[int]) -> np.ndarray:
+    """Batch ids of a subset of checked ids, in their order (so valid: no check)."""
+    return np.array(rows, dtype=np.int32)
 
 
 class LaggedOrder:
@@ -226,18 +238,33 @@ class LaggedOrder:
                     self._fail_row(i)
                     speed[i] = 0.0  # rint(0 * max_speed)
                     ended.append(i)
-        cmd = self._motion_noise(act, speed)
-        self._cmd = cmd
-        nr = cmd.shape[0]
-        self._bctrl[:nr] = cmd
+        nr = speed.shape[0]
+        bc = self._bctrl[:nr]
+        one = len(self._seeds) == 1
+        gains = self._motor_gain[next(iter(self._seeds))] if one else None
+        tc = self._common_t()
+        if one and gains is None:
+            bc[:] = speed
+            self._cmd = bc
+        elif gains is not None and tc is not None:  # `_motion_noise`'s one-seed form, written
+            g0, g1, g2 = gains[tc].tolist()  # into the ctrl rows (the same operations)
+            vl = g0 * speed[:, 0]
+            vr = g1 * speed[:, 1]
+            mean = (vl + vr) * 0.5
+            half = g2 * ((vr - vl) * 0.5)
+            np.subtract(mean, half, out=bc[:, 0])
+            np.add(mean, half, out=bc[:, 1])
+            self._cmd = bc
+        else:
+            self._cmd = cmd = self._motion_noise(act, speed)
+            bc[:] = cmd
         tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
         if self._lamp_table:
             for i in act:
                 self._bmocap[i] = self._lamp_table[tl[i]]
         loop = self._loop
         if loop is None:
-            full = act == list(range(b.nsim))
-            self._loop = loop = (None if full else np.array(act, dtype=np.int32),)
+            self._loop = loop = (_ids(act, b.nsim),)
         ids = loop[0]
         more = ep.substeps - 1
         warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
@@ -245,7 +272,7 @@ class LaggedOrder:
         skip: set[int] = set()  # rows that take no further physics this step
         flags[:] = ms.opt.disableflags
         try:
-            b.step(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+            self._bstep(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
         except SimulationError as exc:
             skip.update(self._batch_failed(exc, ended))
         _copyto(self._rays, self._bsensor[:nr])  # the rays of p(t)
@@ -262,9 +289,9 @@ class LaggedOrder:
                     ended.append(i)
         flags[:] = m.opt.disableflags
         if more > 1:
-            rows = ids if not skip else np.array([i for i in act if i not in skip], np.int32)
+            rows = ids if not skip else _rows([i for i in act if i not in skip])
             try:
-                b.step(rows, more - 1)
+                self._bstep(rows, more - 1)
             except SimulationError as exc:
                 skip.update(self._batch_failed(exc, ended))
         # the contacts tested below are found at the start of the last substep: where the
@@ -285,12 +312,12 @@ class LaggedOrder:
             own.append(i)
         if own or skip:
             out = skip.union(own)
-            rows = np.array([i for i in act if i not in out], np.int32)
+            rows = _rows([i for i in act if i not in out])
         else:
             rows = ids
         if rows is None or len(rows):
             try:
-                b.step(rows, 1)
+                self._bstep(rows, 1)
             except SimulationError as exc:
                 skip.update(self._batch_failed(exc, ended))
             if warn[:, 3:6, 1].any():
@@ -301,7 +328,6 @@ class LaggedOrder:
                         ended.append(i)
         if own:
             ended += self._own_substep(own)
-        tc = self._common_t()
         t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
         if len(self._seeds) == 1:
@@ -380,10 +406,11 @@ class LaggedOrder:
         floor_first = self._floor_first
         term = self.spec.terminate_on_collision
         ended: list[int] = []
+        d, w = self._own, self._own_wmv  # one MjData for all: its memory stays in the cache
         for i in own:
             s = slots[i]
-            d = s.data
-            self._pull(i, s)
+            mujoco.mj_setState(m, d, state[i], _INTEGRATION)
+            w[3] = w[4] = w[5] = 0
             try:
                 mujoco.mj_step(m, d, 1)
             except mujoco.FatalError as exc:
@@ -393,7 +420,6 @@ class LaggedOrder:
                 continue
             finally:
                 mujoco.mj_getState(m, d, state[i], _INTEGRATION)
-            w = s.wmv
             if w[3] or w[4] or w[5]:
                 s.failed = True
                 ended.append(i)
@@ -407,6 +433,14 @@ class LaggedOrder:
             if s.collided and term:
                 ended.append(i)
         return ended
+
+    def _bstep(self: Lockstep, ids: np.ndarray | None, nstep: int) -> None:
+        """`Batch.step(ids, nstep)` without re-validating ids (`_ids` checked them once)."""
+        b = self._bt
+        if b._b.step(ids, nstep, 0):
+            sel = np.arange(b.nsim) if ids is None else ids
+            failed = sel[b.status[sel] != 0]
+            raise SimulationError(failed, b.error(int(failed[0])), len(sel))
 
     def _batch_failed(self: Lockstep, exc: SimulationError, ended: list[int]) -> list[int]:
         """The rows where MuJoCo raised in a Batch call: they fail now (their state is the one
