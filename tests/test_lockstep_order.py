@@ -61,3 +61,34 @@ def test_lagged_order_reports_failures_as_the_split_order():
         assert ra[1].failed and ra[1].steps < spec.steps
         assert not ra[0].failed and ra[0].steps == spec.steps
         assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+
+
+def test_batch_equals_the_loop_over_mjdata():
+    """The lagged order through one mujoco.batch.Batch (the default from BATCH_MIN episodes
+    on) against its Python loop over one MjData per robot: the same results, traces and
+    failures, also for a batch that shrinks below BATCH_MIN and goes back to the loop, and for
+    mixed seeds fed incrementally."""
+    from ens3_mj.evaluation import engine
+
+    spec = load_spec("obstacle", ["steps=300", "robot.physics_timestep=0.4",
+                                  "robot.control_period=0.8"])
+    spinner = Genome.initial(spec.input_labels, OUTPUTS)
+    spinner.bias = {8: 3.0, 9: -3.0}
+    still = Genome.initial(spec.input_labels, OUTPUTS)
+    pop = [still, spinner] * engine.BATCH_MIN
+    batch, loop = Lockstep(spec), Lockstep(spec)
+    loop._batched = False
+    ra, rb = batch.run(pop, 1, trace=True), loop.run(pop, 1, trace=True)
+    assert batch._bt is not None and loop._bt is None  # each took its own path
+    assert all(r.failed and r.steps < spec.steps for r in ra[1::2])
+    assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+    spec = load_spec("obstacle", ["steps=300"])
+    evolved, _ = bench.bench_population()
+    batch, loop = Lockstep(spec), Lockstep(spec)
+    loop._batched = False
+    for eng in (batch, loop):
+        for k, g in enumerate(evolved[:20]):
+            eng.submit(k, g, seed=k % 3, trace=k % 4 == 0)
+    da, db = batch.drain(20), loop.drain(20)
+    assert sum(r.collided for r in da) >= 3
+    assert all(_same(a, b) for a, b in zip(da, db, strict=True))

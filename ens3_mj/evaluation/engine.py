@@ -59,6 +59,11 @@ from .split import SplitOrder
 #: numpy call over more episodes; see BENCHMARKS.md for the measurement behind the value.
 DEFAULT_SLOTS = 64
 
+#: Active episodes from which the lagged order steps them through one mujoco.batch.Batch (and
+#: half of it, once there, before it goes back): below, a Python loop over their MjData costs
+#: less than the Batch's fixed cost per call. See BENCHMARKS.md.
+BATCH_MIN = 8
+
 
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
@@ -223,10 +228,13 @@ class Lockstep(SplitOrder, LaggedOrder):
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
         # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
         self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
-        # the lagged order steps every robot's state row in one mujoco.batch.Batch (made on
-        # the first episode; `_step_lagged`); False: one MjData per robot (`_step_lagged_loop`)
+        # the lagged order steps the robots' state rows through one mujoco.batch.Batch when
+        # BATCH_MIN or more episodes run (`_step_lagged`), else each robot's MjData in a
+        # Python loop (`_step_lagged_loop`); False: always the loop
         self._batched = True
         self._bt: mujoco.batch.Batch | None = None
+        self._in_batch = False  # the active episodes' states are in the batch's rows
+        self._fresh: list[int] = []  # slots loaded since the last step (state in their MjData)
         self._resize(0, 2)
         self.free.append(self._new_slot())
 
@@ -250,6 +258,32 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._own = mujoco.MjData(self.model)  # the last substeps outside the safe cells
         self._own_wmv = memoryview(self._own.warning.number)
         self._loop = None
+
+    def _to_batch(self, act: list[int]) -> None:
+        """Put the episodes' states in the batch's rows: all of them when they were in their
+        MjData, else those of the slots just loaded. Warnings start at 0 (as after a reset;
+        an active episode never has any: the step that raises one ends it)."""
+        rows = self._fresh if self._in_batch else act
+        if rows:
+            self._batch_rows(len(self.slots))
+            m, slots, state = self.model, self.slots, self._bstate
+            for i in rows:
+                mujoco.mj_getState(m, slots[i].data, state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+                self._bwarn[i] = 0
+        if not self._in_batch:
+            self._in_batch, self._loop = True, None
+        self._fresh.clear()
+
+    def _to_loop(self, act: list[int]) -> None:
+        """Put the episodes' states back in their MjData (few episodes left: the loop costs
+        less per robot than the Batch's fixed cost per call)."""
+        if self._in_batch:
+            fresh = set(self._fresh)
+            for i in act:
+                if i not in fresh:
+                    self._pull(i, self.slots[i])
+            self._in_batch, self._loop = False, None
+        self._fresh.clear()
 
     def _robot_root(self) -> int:
         """The body that carries the robot's free joint (its position is qpos[adr:adr+3])."""
@@ -412,10 +446,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._deadline.setdefault(s.deadline, []).append(i)
         self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
         s.rec = None
-        if self._lagged and self._batched:  # the episode's state into its row of the batch
-            self._batch_rows(i + 1)
-            mujoco.mj_getState(self.model, d, self._bstate[i], mujoco.mjtState.mjSTATE_INTEGRATION)
-            self._bwarn[i] = 0
+        self._fresh.append(i)
         if job.trace:
             self._tracing += 1
             s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
@@ -434,8 +465,10 @@ class Lockstep(SplitOrder, LaggedOrder):
         if not act:
             return []
         if self._lagged:
-            if self._batched:
+            if self._batched and len(act) >= (BATCH_MIN // 2 if self._in_batch else BATCH_MIN):
+                self._to_batch(act)
                 return self._step_lagged(act)
+            self._to_loop(act)
             return self._step_lagged_loop(act)
         return self._step_split(act)
 

@@ -355,8 +355,11 @@ class LaggedOrder:
             for i in act:
                 s = slots[i]
                 if s.rec is not None:
-                    self._pull(i, s)
-                    mujoco.mj_kinematics(m, s.data)  # the lamps' xpos, as after the step
+                    if self._lamp_table:  # a moving lamp: its xpos, as after the step
+                        self._pull(i, s)
+                        mujoco.mj_kinematics(m, s.data)
+                    else:  # the pose and odometry are read from qpos; static lamps' xpos
+                        s.data.qpos[:] = self._bqpos[i]  # are those of the reset
                     if tl[i]:  # p(0)'s readings came with the reset
                         s.rec["proximity"].append(self._prox[i].copy())
                     self._record(s, i, motors[i], reward[i], prox=False)
