@@ -86,9 +86,11 @@ def test_batch_equals_the_loop_over_mjdata():
     evolved, _ = bench.bench_population()
     batch, loop = Lockstep(spec), Lockstep(spec)
     loop._batched = False
+    n = engine.BATCH_MIN + 8
     for eng in (batch, loop):
-        for k, g in enumerate(evolved[:20]):
+        for k, g in enumerate((evolved * 2)[:n]):
             eng.submit(k, g, seed=k % 3, trace=k % 4 == 0)
-    da, db = batch.drain(20), loop.drain(20)
+    da, db = batch.drain(n), loop.drain(n)
+    assert batch._bt is not None and loop._bt is None
     assert sum(r.collided for r in da) >= 3
     assert all(_same(a, b) for a, b in zip(da, db, strict=True))

@@ -60,9 +60,10 @@ from .split import SplitOrder
 DEFAULT_SLOTS = 64
 
 #: Active episodes from which the lagged order steps them through one mujoco.batch.Batch (and
-#: half of it, once there, before it goes back): below, a Python loop over their MjData costs
-#: less than the Batch's fixed cost per call. See BENCHMARKS.md.
-BATCH_MIN = 8
+#: 3/4 of it, once there, before it goes back): with fewer, the Batch's fixed costs per control
+#: step outweigh what it saves per robot over a Python loop of MjData (BENCHMARKS.md: 0.94x at
+#: 50 robots, 1.00-1.02x at 25, 1.04-1.1x at 8-16).
+BATCH_MIN = 32
 
 
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -251,6 +252,11 @@ class Lockstep(SplitOrder, LaggedOrder):
             b.warning[:old.nsim] = old.warning
         self._bstate, self._bwarn = b.state, b.warning
         self._bctrl, self._bqpos = b.bind("ctrl"), b.bind("qpos")
+        # flat memoryviews of the state rows and warnings: scalar access at a third of numpy's
+        self._bsmv = memoryview(b.state.reshape(-1))
+        self._bwmv = memoryview(b.warning.reshape(-1))
+        self._bctrl_at = b._component(mujoco.mjtState.mjSTATE_CTRL)[0]
+        self._bqpos_at = b._component(mujoco.mjtState.mjSTATE_QPOS)[0]
         self._bsensor = b.bind("sensordata")[:, self.episode.sensors._ray_slice]
         lamp = self.episode.lamp_mocap
         self._bmocap = b.bind("mocap_pos")[:, lamp] if lamp >= 0 else None
@@ -465,7 +471,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         if not act:
             return []
         if self._lagged:
-            if self._batched and len(act) >= (BATCH_MIN // 2 if self._in_batch else BATCH_MIN):
+            if self._batched and len(act) >= (BATCH_MIN * 3 // 4 if self._in_batch else BATCH_MIN):
                 self._to_batch(act)
                 return self._step_lagged(act)
             self._to_loop(act)

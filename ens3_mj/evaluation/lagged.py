@@ -227,47 +227,47 @@ class LaggedOrder:
         self._network(act)
         c0 = 1 + self.n_in
         motors = self._S[:, c0:c0 + 2]
+        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
+        # the commanded wheel speeds of all rows in two numpy calls
         speed = motors * ep.max_speed
         if ep.quantize:
             np.rint(speed, out=speed)
-        ended: list[int] = []
-        if _isnan(speed).any():  # NaN network outputs (tanh never gives inf)
-            nan = _isnan(speed).any(axis=1)
-            for i in act:
-                if nan[i]:
-                    self._fail_row(i)
-                    speed[i] = 0.0  # rint(0 * max_speed)
-                    ended.append(i)
-        nr = speed.shape[0]
-        bc = self._bctrl[:nr]
-        one = len(self._seeds) == 1
-        gains = self._motor_gain[next(iter(self._seeds))] if one else None
-        tc = self._common_t()
-        if one and gains is None:
-            bc[:] = speed
-            self._cmd = bc
-        elif gains is not None and tc is not None:  # `_motion_noise`'s one-seed form, written
-            g0, g1, g2 = gains[tc].tolist()  # into the ctrl rows (the same operations)
-            vl = g0 * speed[:, 0]
-            vr = g1 * speed[:, 1]
-            mean = (vl + vr) * 0.5
-            half = g2 * ((vr - vl) * 0.5)
-            np.subtract(mean, half, out=bc[:, 0])
-            np.add(mean, half, out=bc[:, 1])
-            self._cmd = bc
-        else:
-            self._cmd = cmd = self._motion_noise(act, speed)
-            bc[:] = cmd
+        sl = speed.tolist()
         tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
         if self._lamp_table:
             for i in act:
                 self._bmocap[i] = self._lamp_table[tl[i]]
+        tracing = self._tracing
+        cmd = self._cmd
         loop = self._loop
         if loop is None:
-            self._loop = loop = (_ids(act, b.nsim),)
-        ids = loop[0]
+            ns, nw = b.nstate, 2 * self._bwarn.shape[1]
+            co, qo = self._bctrl_at, self._bqpos_at + ep.qpos_adr
+            # per row: slot, offsets of its ctrl, root x and warning numbers in the flat
+            # memoryviews of the state rows and warnings, motion-noise gains
+            self._loop = loop = ([(i, slots[i], i * ns + co, i * ns + qo, i * nw + 1,
+                                   slots[i].gains) for i in act], _ids(act, b.nsim))
+        rows_of, ids = loop
+        smv, wmv = self._bsmv, self._bwmv
+        ended: list[int] = []
+        for i, _s, kc, _, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
+            v0, v1 = sl[i]
+            if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
+                self._fail_row(i)
+                v0 = v1 = 0.0  # rint(0 * max_speed)
+                ended.append(i)
+            if g is not None:  # motor_commands with this step's motion noise, term by term
+                gl, gr, gw = g[tl[i]]
+                vl = gl * v0
+                vr = gr * v1
+                mean = (vl + vr) * 0.5
+                half = gw * ((vr - vl) * 0.5)
+                v0, v1 = mean - half, mean + half
+            if tracing:
+                cmd[i] = v0, v1
+            smv[kc] = v0
+            smv[kc + 1] = v1
         more = ep.substeps - 1
-        warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
         flags = self._bflags
         skip: set[int] = set()  # rows that take no further physics this step
         flags[:] = ms.opt.disableflags
@@ -275,18 +275,7 @@ class LaggedOrder:
             self._bstep(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
         except SimulationError as exc:
             skip.update(self._batch_failed(exc, ended))
-        _copyto(self._rays, self._bsensor[:nr])  # the rays of p(t)
-        if warn[:, 3:6, 1].any():
-            for i in act:
-                w = warn[i, :, 1]
-                s = slots[i]
-                if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
-                    s.failed, s.fail_at = True, tl[i]
-                    ended.append(i)
-                    skip.add(i)
-                elif w[5]:  # it ends after this step; like the split order, its physics and
-                    s.failed = True  # collision test go on until then
-                    ended.append(i)
+        _copyto(self._rays, self._bsensor[:len(sl)])  # the rays of p(t)
         flags[:] = m.opt.disableflags
         if more > 1:
             rows = ids if not skip else _rows([i for i in act if i not in skip])
@@ -296,16 +285,23 @@ class LaggedOrder:
                 skip.update(self._batch_failed(exc, ended))
         # the contacts tested below are found at the start of the last substep: where the
         # robot is then decides whether its last substep runs on its own MjData
-        q = self._bqpos
-        xa = ep.qpos_adr
-        xs, ys = q[:, xa].tolist(), q[:, xa + 1].tolist()
         grid = self._grid
         cells, gn, gx0, ginv, lo, hi = grid.cells, grid.n, grid.x0, grid.inv, grid.lo, grid.hi
         own: list[int] = []
-        for i in act:
-            if slots[i].collided or i in skip:
+        for i, s, _, kq, kw, _ in rows_of:
+            if skip and i in skip:
                 continue
-            x, y = xs[i], ys[i]
+            if wmv[kw + 6] or wmv[kw + 8]:  # p(t) was bad (mjWARN_BADQPOS, BADQVEL): the
+                s.failed, s.fail_at = True, tl[i]  # split order found it ending step t - 1
+                ended.append(i)
+                skip.add(i)
+                continue
+            if wmv[kw + 10]:  # mjWARN_BADQACC: it ends after this step; like the split order,
+                s.failed = True  # its physics and collision test go on until then
+                ended.append(i)
+            if s.collided:
+                continue
+            x, y = smv[kq], smv[kq + 1]
             if (lo < x < hi and lo < y < hi  # SafeGrid.safe, inline
                     and cells[int((x - gx0) * ginv) * gn + int((y - gx0) * ginv)] == 1):
                 continue
@@ -320,7 +316,8 @@ class LaggedOrder:
                 self._bstep(rows, 1)
             except SimulationError as exc:
                 skip.update(self._batch_failed(exc, ended))
-            if warn[:, 3:6, 1].any():
+            warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
+            if warn.any():  # (rows that ended have none: they are cleared when they finish)
                 for i in (act if rows is None else rows.tolist()):
                     w = warn[i, :, 1]
                     if w[3] or w[4] or w[5]:
@@ -329,6 +326,7 @@ class LaggedOrder:
         if own:
             ended += self._own_substep(own)
         t = self._t  # (still this step's t: it advances below)
+        tc = self._common_t()
         # the readings of p(t), from the casts of this step's first mj_step1
         if len(self._seeds) == 1:
             _, gain, offset, _ = self._tables[next(iter(self._seeds))]
