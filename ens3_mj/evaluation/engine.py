@@ -18,6 +18,11 @@ The two step orders live in their own modules, as mixins of `Lockstep`: split.py
 (`_step_split`) and lagged.py (`_step_lagged`); this module holds the slots, the batch
 arrays, the feeding and the results.
 
+With BATCH_MIN or more episodes active, the lagged order keeps the robots' states in the rows
+of one `mujoco.batch.Batch` (one thread: a worker process stays one core) and steps them all in
+one call per substep kind (`LaggedOrder._step_lagged`); the library's results are bit-identical
+to one MjData per simulation, and tests/test_lockstep_order.py pins the two paths to each other.
+
 The sensing calls run on a copy of the model with the sensor flag on (`Lockstep._sensing`), so
 each robot's C calls of a control step follow one another in one loop. The start of an episode
 still toggles the model's `opt.disableflags` around its first casts, so one MjModel must not

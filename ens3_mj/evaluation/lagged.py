@@ -1,6 +1,7 @@
 """The lagged order of a `Lockstep` control step: the network, physics and sensing in two
-MuJoCo calls per robot (see `LaggedOrder._step_lagged`). A mixin of `Lockstep`, moved here as
-is from engine.py."""
+MuJoCo calls per robot, either through one `mujoco.batch.Batch` for the whole batch
+(`LaggedOrder._step_lagged`, from `engine.BATCH_MIN` active episodes) or as a Python loop over
+each robot's MjData (`LaggedOrder._step_lagged_loop`). A mixin of `Lockstep`."""
 
 from __future__ import annotations
 
@@ -216,11 +217,13 @@ class LaggedOrder:
         sensors on, whose `mj_step1` casts the rays at p(t), then `substeps - 1` steps with
         sensors off), but one Batch call steps every active robot (the library guarantees
         results bit-identical to one MjData per simulation). Each robot's state lives in its
-        row of the batch (`mjSTATE_INTEGRATION`). A robot whose last substep starts outside a
-        `SafeGrid` safe cell takes that substep on its own MjData instead, so that its contact
-        list (which a Batch does not return) is there to test. The wheel commands and motion
-        noise are the split order's elementwise numpy (the same operations as the loop's
-        Python floats). Failures are read from the batch's per-simulation warning counters.
+        row of the batch (`mjSTATE_INTEGRATION`); the sensing substep runs with the batch's
+        per-simulation `opt.disableflags` set to the sensing copy's. A robot whose last substep
+        starts outside a `SafeGrid` safe cell takes that substep on a scratch MjData instead
+        (its state copied in and back), so that its contact list, which a Batch does not
+        return, is there to test. The wheel commands, motion noise, failure tests and the grid
+        test are the loop's Python floats, through flat memoryviews of the state rows and the
+        per-simulation warning counters.
         """
         m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
         b = self._bt
