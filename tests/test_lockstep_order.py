@@ -94,3 +94,21 @@ def test_batch_equals_the_loop_over_mjdata():
     assert batch._bt is not None and loop._bt is None
     assert sum(r.collided for r in da) >= 3
     assert all(_same(a, b) for a, b in zip(da, db, strict=True))
+
+
+def test_batch_of_few_robots_equals_the_loop(monkeypatch):
+    """The Batch path forced on batches below BATCH_MIN (1 and 5 robots): steps where every
+    robot is outside the safe cells (no Batch call for the last substep) and a batch that
+    empties one robot at a time."""
+    from ens3_mj.evaluation import engine
+
+    monkeypatch.setattr(engine, "BATCH_MIN", 1)
+    spec = load_spec("obstacle", ["steps=400"])
+    evolved, _ = bench.bench_population()
+    for n in (1, 5):
+        batch, loop = Lockstep(spec, slots=n), Lockstep(spec, slots=n)
+        loop._batched = False
+        ra, rb = batch.run(evolved[:10], 2, trace=True), loop.run(evolved[:10], 2, trace=True)
+        assert batch._bt is not None and loop._bt is None
+        assert any(r.collided for r in ra)  # robots go near the walls
+        assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))

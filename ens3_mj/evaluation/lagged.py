@@ -252,6 +252,7 @@ class LaggedOrder:
                                    slots[i].gains) for i in act], _ids(act, b.nsim))
         rows_of, ids = loop
         smv, wmv = self._bsmv, self._bwmv
+        warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
         ended: list[int] = []
         for i, _s, kc, _, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
             v0, v1 = sl[i]
@@ -319,7 +320,6 @@ class LaggedOrder:
                 self._bstep(rows, 1)
             except SimulationError as exc:
                 skip.update(self._batch_failed(exc, ended))
-            warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
             if warn.any():  # (rows that ended have none: they are cleared when they finish)
                 for i in (act if rows is None else rows.tolist()):
                     w = warn[i, :, 1]
