@@ -266,6 +266,8 @@ class Lockstep(SplitOrder, LaggedOrder):
         lamp = self.episode.lamp_mocap
         self._bmocap = b.bind("mocap_pos")[:, lamp] if lamp >= 0 else None
         self._bflags = b.expand("opt.disableflags")  # sensors on for the sensing substep
+        self._bflag_on = int(self._sensing.opt.disableflags)
+        self._bflag_off = int(self.model.opt.disableflags)
         self._own = mujoco.MjData(self.model)  # the last substeps outside the safe cells
         self._own_wmv = memoryview(self._own.warning.number)
         self._loop = None

@@ -274,13 +274,13 @@ class LaggedOrder:
         more = ep.substeps - 1
         flags = self._bflags
         skip: set[int] = set()  # rows that take no further physics this step
-        flags[:] = ms.opt.disableflags
+        flags.fill(self._bflag_on)
         try:
             self._bstep(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
         except SimulationError as exc:
             skip.update(self._batch_failed(exc, ended))
         _copyto(self._rays, self._bsensor[:len(sl)])  # the rays of p(t)
-        flags[:] = m.opt.disableflags
+        flags.fill(self._bflag_off)
         if more > 1:
             rows = ids if not skip else _rows([i for i in act if i not in skip])
             try:
