@@ -61,3 +61,54 @@ def test_lagged_order_reports_failures_as_the_split_order():
         assert ra[1].failed and ra[1].steps < spec.steps
         assert not ra[0].failed and ra[0].steps == spec.steps
         assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+
+
+def test_batch_equals_the_loop_over_mjdata():
+    """The lagged order through one mujoco.batch.Batch (the default from BATCH_MIN episodes
+    on) against its Python loop over one MjData per robot: the same results, traces and
+    failures, also for a batch that shrinks below BATCH_MIN and goes back to the loop, and for
+    mixed seeds fed incrementally."""
+    from ens3_mj.evaluation import engine
+
+    spec = load_spec("obstacle", ["steps=300", "robot.physics_timestep=0.4",
+                                  "robot.control_period=0.8"])
+    spinner = Genome.initial(spec.input_labels, OUTPUTS)
+    spinner.bias = {8: 3.0, 9: -3.0}
+    still = Genome.initial(spec.input_labels, OUTPUTS)
+    pop = [still, spinner] * engine.BATCH_MIN
+    batch, loop = Lockstep(spec), Lockstep(spec)
+    loop._batched = False
+    ra, rb = batch.run(pop, 1, trace=True), loop.run(pop, 1, trace=True)
+    assert batch._bt is not None and loop._bt is None  # each took its own path
+    assert all(r.failed and r.steps < spec.steps for r in ra[1::2])
+    assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+    spec = load_spec("obstacle", ["steps=300"])
+    evolved, _ = bench.bench_population()
+    batch, loop = Lockstep(spec), Lockstep(spec)
+    loop._batched = False
+    n = engine.BATCH_MIN + 8
+    for eng in (batch, loop):
+        for k, g in enumerate((evolved * 2)[:n]):
+            eng.submit(k, g, seed=k % 3, trace=k % 4 == 0)
+    da, db = batch.drain(n), loop.drain(n)
+    assert batch._bt is not None and loop._bt is None
+    assert sum(r.collided for r in da) >= 3
+    assert all(_same(a, b) for a, b in zip(da, db, strict=True))
+
+
+def test_batch_of_few_robots_equals_the_loop(monkeypatch):
+    """The Batch path forced on batches below BATCH_MIN (1 and 5 robots): steps where every
+    robot is outside the safe cells (no Batch call for the last substep) and a batch that
+    empties one robot at a time."""
+    from ens3_mj.evaluation import engine
+
+    monkeypatch.setattr(engine, "BATCH_MIN", 1)
+    spec = load_spec("obstacle", ["steps=400"])
+    evolved, _ = bench.bench_population()
+    for n in (1, 5):
+        batch, loop = Lockstep(spec, slots=n), Lockstep(spec, slots=n)
+        loop._batched = False
+        ra, rb = batch.run(evolved[:10], 2, trace=True), loop.run(evolved[:10], 2, trace=True)
+        assert batch._bt is not None and loop._bt is None
+        assert any(r.collided for r in ra)  # robots go near the walls
+        assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))

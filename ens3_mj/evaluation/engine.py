@@ -18,6 +18,11 @@ The two step orders live in their own modules, as mixins of `Lockstep`: split.py
 (`_step_split`) and lagged.py (`_step_lagged`); this module holds the slots, the batch
 arrays, the feeding and the results.
 
+With BATCH_MIN or more episodes active, the lagged order keeps the robots' states in the rows
+of one `mujoco.batch.Batch` (one thread: a worker process stays one core) and steps them all in
+one call per substep kind (`LaggedOrder._step_lagged`); the library's results are bit-identical
+to one MjData per simulation, and tests/test_lockstep_order.py pins the two paths to each other.
+
 The sensing calls run on a copy of the model with the sensor flag on (`Lockstep._sensing`), so
 each robot's C calls of a control step follow one another in one loop. The start of an episode
 still toggles the model's `opt.disableflags` around its first casts, so one MjModel must not
@@ -34,6 +39,7 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from ..config import TaskSpec
@@ -57,6 +63,12 @@ from .split import SplitOrder
 #: Episodes stepped together in one process. Larger batches spread the fixed cost of each
 #: numpy call over more episodes; see BENCHMARKS.md for the measurement behind the value.
 DEFAULT_SLOTS = 64
+
+#: Active episodes from which the lagged order steps them through one mujoco.batch.Batch (and
+#: 3/4 of it, once there, before it goes back): with fewer, the Batch's fixed costs per control
+#: step outweigh what it saves per robot over a Python loop of MjData (BENCHMARKS.md: 0.94x at
+#: 50 robots, 1.00-1.02x at 25, 1.04-1.1x at 8-16).
+BATCH_MIN = 32
 
 
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -222,8 +234,69 @@ class Lockstep(SplitOrder, LaggedOrder):
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
         # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
         self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
+        # the lagged order steps the robots' state rows through one mujoco.batch.Batch when
+        # BATCH_MIN or more episodes run (`_step_lagged`), else each robot's MjData in a
+        # Python loop (`_step_lagged_loop`); False: always the loop
+        self._batched = True
+        self._bt: mujoco.batch.Batch | None = None
+        self._in_batch = False  # the active episodes' states are in the batch's rows
+        self._fresh: list[int] = []  # slots loaded since the last step (state in their MjData)
         self._resize(0, 2)
         self.free.append(self._new_slot())
+
+    def _batch_rows(self, rows: int) -> None:
+        """A Batch of at least `rows` simulations (one thread: a worker process is one core),
+        made or grown keeping the rows in use, and its live arrays."""
+        old = self._bt
+        if old is not None and old.nsim >= rows:
+            return
+        n = max(rows, self.capacity)
+        self._bt = b = mujoco.batch.Batch(self.model, nsim=n, nthread=1)
+        if old is not None:
+            b.state[:old.nsim] = old.state
+            b.warning[:old.nsim] = old.warning
+        self._bstate, self._bwarn = b.state, b.warning
+        self._bctrl, self._bqpos = b.bind("ctrl"), b.bind("qpos")
+        # flat memoryviews of the state rows and warnings: scalar access at a third of numpy's
+        self._bsmv = memoryview(b.state.reshape(-1))
+        self._bwmv = memoryview(b.warning.reshape(-1))
+        self._bctrl_at = b._component(mujoco.mjtState.mjSTATE_CTRL)[0]
+        self._bqpos_at = b._component(mujoco.mjtState.mjSTATE_QPOS)[0]
+        self._bsensor = b.bind("sensordata")[:, self.episode.sensors._ray_slice]
+        lamp = self.episode.lamp_mocap
+        self._bmocap = b.bind("mocap_pos")[:, lamp] if lamp >= 0 else None
+        self._bflags = b.expand("opt.disableflags")  # sensors on for the sensing substep
+        self._bflag_on = int(self._sensing.opt.disableflags)
+        self._bflag_off = int(self.model.opt.disableflags)
+        self._own = mujoco.MjData(self.model)  # the last substeps outside the safe cells
+        self._own_wmv = memoryview(self._own.warning.number)
+        self._loop = None
+
+    def _to_batch(self, act: list[int]) -> None:
+        """Put the episodes' states in the batch's rows: all of them when they were in their
+        MjData, else those of the slots just loaded. Warnings start at 0 (as after a reset;
+        an active episode never has any: the step that raises one ends it)."""
+        rows = self._fresh if self._in_batch else act
+        if rows:
+            self._batch_rows(len(self.slots))
+            m, slots, state = self.model, self.slots, self._bstate
+            for i in rows:
+                mujoco.mj_getState(m, slots[i].data, state[i], mujoco.mjtState.mjSTATE_INTEGRATION)
+                self._bwarn[i] = 0
+        if not self._in_batch:
+            self._in_batch, self._loop = True, None
+        self._fresh.clear()
+
+    def _to_loop(self, act: list[int]) -> None:
+        """Put the episodes' states back in their MjData (few episodes left: the loop costs
+        less per robot than the Batch's fixed cost per call)."""
+        if self._in_batch:
+            fresh = set(self._fresh)
+            for i in act:
+                if i not in fresh:
+                    self._pull(i, self.slots[i])
+            self._in_batch, self._loop = False, None
+        self._fresh.clear()
 
     def _robot_root(self) -> int:
         """The body that carries the robot's free joint (its position is qpos[adr:adr+3])."""
@@ -386,6 +459,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._deadline.setdefault(s.deadline, []).append(i)
         self._starts[s.deadline] = self._starts.get(s.deadline, 0) + 1
         s.rec = None
+        self._fresh.append(i)
         if job.trace:
             self._tracing += 1
             s.rec = {"pose": [ep.pose(d)], "proximity": [self._prox[i].copy()],
@@ -404,7 +478,11 @@ class Lockstep(SplitOrder, LaggedOrder):
         if not act:
             return []
         if self._lagged:
-            return self._step_lagged(act)
+            if self._batched and len(act) >= (BATCH_MIN * 3 // 4 if self._in_batch else BATCH_MIN):
+                self._to_batch(act)
+                return self._step_lagged(act)
+            self._to_loop(act)
+            return self._step_lagged_loop(act)
         return self._step_split(act)
 
     def _network(self, act: list[int]) -> None:
