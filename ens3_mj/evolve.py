@@ -70,11 +70,11 @@ def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool
     return task, resume, rest, help_
 
 
-def check_config(cfg: dict[str, Any]) -> None:
+def check_config(cfg: dict[str, Any], resuming: bool = False) -> None:
     """The whole config against the schema of ens3_mj.config (types, ranges, dead keys)."""
     validate_config(cfg, "config")
     TaskSpec.from_config(cfg)  # the checks that join keys (e.g. control period / timestep)
-    check_algorithm(cfg)  # algorithm: ens3 | neat | cmaes and its section
+    check_algorithm(cfg, resuming)  # algorithm: ens3 | neat | cmaes and its section
     from .recording import check_log_config
 
     check_log_config(cfg)
@@ -160,7 +160,7 @@ def _main(task: str | None, resume: str | None, overrides: list[str], argv: list
             raise UserError(f"{out} already holds a run; continue it with resume={out} or "
                             "choose another out=DIR")
         ck = None
-    check_config(cfg)
+    check_config(cfg, resuming=ck is not None)
     spec = TaskSpec.from_config(cfg)
     run.fingerprint = fingerprint
     if ck is None:

@@ -175,6 +175,27 @@ def test_neat_resume_after_kill_9(tmp_path):
 
 # -- fairness: the same episode seeds ----------------------------------------------------------
 
+def test_resume_reads_episode_seeds_from_the_checkpoint_not_the_folder(tmp_path):
+    """A NEAT run made with episodes_from=RUN resumes after kill -9 when RUN has moved away:
+    its episode seeds are in the checkpoint (the folder may be named relative to another
+    working directory, as compare's runs are)."""
+    src = tmp_path / "e"
+    assert main([*SMALL, "generations=4", f"out={src}"]) == 0
+    args = [*SMALL, "generations=4", "algorithm=neat", f"episodes_from={src}"]
+    assert main([*args, f"out={tmp_path / 'full'}"]) == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *args, f"out={out}"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    _wait_for_generation(out / "checkpoint.json", 1, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    if json.loads((out / "checkpoint.json").read_text())["generation"] >= 4:
+        pytest.skip("the run finished before it could be killed")
+    src.rename(tmp_path / "moved")
+    assert main([f"resume={out}"]) == 0
+    assert _history(out) == _history(tmp_path / "full")
+
 def test_episodes_from_gives_the_ens3_runs_episode_seeds(tmp_path):
     assert main([*SMALL, "generations=3", f"out={tmp_path / 'e'}"]) == 0
     for algorithm in ("neat", "cmaes"):

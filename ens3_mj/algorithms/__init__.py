@@ -114,12 +114,14 @@ def algorithm_name(cfg: Mapping[str, Any]) -> str:
     return name
 
 
-def check_algorithm(cfg: Mapping[str, Any]) -> None:
+def check_algorithm(cfg: Mapping[str, Any], resuming: bool = False) -> None:
     """Every check of the algorithm's settings, without starting a run (evolve's check_config
-    calls it before any folder is made)."""
+    calls it before any folder is made). A resumed run's episode seeds are in its checkpoint,
+    so the `episodes_from` folder is not read again (it may have moved, or been named
+    relative to another working directory)."""
     name = algorithm_name(cfg)
     ALGORITHMS[name].check(cfg)
-    if name != "ens3" and cfg.get("episodes_from"):
+    if name != "ens3" and cfg.get("episodes_from") and not resuming:
         from .base import episode_seeds_from
 
         episode_seeds_from(cfg["episodes_from"], int(cfg["generations"]))
