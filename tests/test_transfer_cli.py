@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -189,7 +190,17 @@ def test_check_prints_a_verdict_progress_and_strict_json(files, capsys, monkeypa
     assert any(x.startswith("path divergence: mean ") for x in lines)
     progress = err.strip().splitlines()
     assert progress[0].startswith("transfer check: simulation, 2 s (50 steps)")
-    assert any(p.startswith("transfer check: robot 1.0/2 s (step 26/50)") for p in progress), err
+    # the robot's progress every 0.5 s of wall time, its step count rising (the exact step at
+    # a given second depends on the machine's load: the loop keeps its 40 ms period or falls
+    # behind, it never runs ahead)
+    robot = [re.fullmatch(r"transfer check: robot ([\d.]+)/2 s \(step (\d+)/50\)", p)
+             for p in progress if p.startswith("transfer check: robot ")]
+    assert robot and all(robot), err
+    secs = [float(m.group(1)) for m in robot]
+    steps = [int(m.group(2)) for m in robot]
+    assert secs == sorted(secs) and secs[0] == 0.5, err
+    assert steps == sorted(steps) and 0 < steps[-1] <= 50, err
+    assert all(k <= 25 * s + 2 for s, k in zip(secs, steps, strict=True)), err  # 40 ms each
     code2, out, err = _run([*argv, "format=json", "min_ratio=0"], capsys)
     report = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-JSON token {c}"))
     assert code2 == 0 and err == ""  # min_ratio=0: any finite ratio transfers
