@@ -132,3 +132,14 @@ def test_the_cluttered_arena_is_a_task_with_many_small_bricks():
     ex = exploration(reference("braitenberg_explorer"), spec, starts=3, horizons=(300, 900))
     assert all(e.coverage[1] > e.coverage[0] > 0 for e in ex)
     assert float(np.median([e.clearance for e in ex])) < 0.1
+
+
+def test_the_paper_scale_check_measures_and_evolves_as_the_grid():
+    """tasks/_study_paper.yaml's claim that its cells are measured and evolved as the grid's:
+    the same measure block, the same paper scale, the same old-world overrides."""
+    grid = load_grid(tasks_dir() / "_study.yaml")
+    paper = load_grid(tasks_dir() / "_study_paper.yaml")
+    assert paper["measure"] == grid["measure"]
+    assert paper["scales"]["paper"] == grid["scales"]["paper"]
+    assert paper["cells"]["old_world"]["set"] == grid["cells"]["old_world"]["set"]
+    assert paper["cells"]["default"] == grid["cells"]["default"] == {}
