@@ -18,6 +18,7 @@ from ._cfuncs import _concat
 from .results import RolloutResult, log
 
 if TYPE_CHECKING:
+    from ..episode import Episode
     from .engine import Lockstep, _Slot
 
 _INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -81,7 +82,7 @@ class LaggedOrder:
                 slots[i].mocap[:] = self._lamp_table[tl[i]]
         tracing = self._tracing
         cmd = self._cmd
-        step, step1 = mujoco.mj_step, mujoco.mj_step1
+        step = mujoco.mj_step
         more = ep.substeps - 1
         xa = ep.qpos_adr
         obstacle = ep.obstacle_flags
@@ -156,27 +157,7 @@ class LaggedOrder:
         t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
         _concat(self._ray_views, out=self._rays.reshape(-1))
-        if len(self._seeds) == 1:
-            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
-            if gain is None:
-                self._prox = ep.ir.readings(self._rays)
-            elif tc is not None:  # one row of gains for all (broadcast: the same products)
-                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
-            else:
-                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
-        else:
-            self._prox = self._prox_mixed(act, t)
-        if self._latency == 1:
-            pass  # the next network reads self._prox itself (`_observed`)
-        elif tc is not None:
-            self._hprox[:, tc % (self._latency + 1)] = self._prox
-        else:
-            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
-        self._t += self._on  # idle slots stay at t = 0
-        self._clock += 1
-        ended += self._deadline.pop(self._clock, ())
-        reward = step_reward(False, ep.weights, motors, self._light)
-        self._fitness += reward
+        reward = self._read_and_score(ep, act, t, tc, motors, ended)
         if self._tracing:
             for i in act:
                 s = slots[i]
@@ -192,22 +173,7 @@ class LaggedOrder:
             s = slots[i]
             if s.failed or s.job is None:
                 continue
-            try:
-                step1(ms, s.data)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-                continue
-            w = s.wmv
-            if w[3] or w[4] or w[5]:
-                s.failed = True
-            elif s.rec is not None:
-                tn = int(self._t[i])
-                _, gain, offset, _ = self._tables[s.job.seed]
-                r = s.rays[None]
-                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
-                        else ep.ir.readings(r))
-                s.rec["proximity"].append(last[0])
+            self._last_sensing(ep, i, s, ms)
         return self._finish(act, finish)
 
     def _step_lagged(self: Lockstep, act: list[int]) -> list[tuple[Hashable, RolloutResult]]:
@@ -331,27 +297,7 @@ class LaggedOrder:
         t = self._t  # (still this step's t: it advances below)
         tc = self._common_t()
         # the readings of p(t), from the casts of this step's first mj_step1
-        if len(self._seeds) == 1:
-            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
-            if gain is None:
-                self._prox = ep.ir.readings(self._rays)
-            elif tc is not None:  # one row of gains for all (broadcast: the same products)
-                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
-            else:
-                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
-        else:
-            self._prox = self._prox_mixed(act, t)
-        if self._latency == 1:
-            pass  # the next network reads self._prox itself (`_observed`)
-        elif tc is not None:
-            self._hprox[:, tc % (self._latency + 1)] = self._prox
-        else:
-            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
-        self._t += self._on  # idle slots stay at t = 0
-        self._clock += 1
-        ended += self._deadline.pop(self._clock, ())
-        reward = step_reward(False, ep.weights, motors, self._light)
-        self._fitness += reward
+        reward = self._read_and_score(ep, act, t, tc, motors, ended)
         if self._tracing:
             for i in act:
                 s = slots[i]
@@ -377,23 +323,57 @@ class LaggedOrder:
             warn[i] = 0  # the row starts clean when the slot takes its next episode
             if s.failed:
                 continue
-            try:
-                mujoco.mj_step1(ms, s.data)
-            except mujoco.FatalError as exc:
-                log.warning("MuJoCo error in a rollout: %s", exc)
-                s.failed = True
-                continue
-            w = s.wmv
-            if w[3] or w[4] or w[5]:
-                s.failed = True
-            elif s.rec is not None:
-                tn = int(self._t[i])
-                _, gain, offset, _ = self._tables[s.job.seed]
-                r = s.rays[None]
-                last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
-                        else ep.ir.readings(r))
-                s.rec["proximity"].append(last[0])
+            self._last_sensing(ep, i, s, ms)
         return self._finish(act, finish)
+
+    def _read_and_score(self: Lockstep, ep: Episode, act: list[int], t: np.ndarray,
+                        tc: int | None, motors: np.ndarray, ended: list[int]) -> np.ndarray:
+        """The readings of p(t) from this step's casts (into the history the networks read),
+        the clocks advanced, the episodes whose deadline it is added to `ended`, and this
+        step's reward added to the fitness: the part of a step both physics paths share."""
+        if len(self._seeds) == 1:
+            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
+            if gain is None:
+                self._prox = ep.ir.readings(self._rays)
+            elif tc is not None:  # one row of gains for all (broadcast: the same products)
+                self._prox = ep.ir.readings(self._rays, gain[tc], offset[tc])
+            else:
+                self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
+        else:
+            self._prox = self._prox_mixed(act, t)
+        if self._latency == 1:
+            pass  # the next network reads self._prox itself (`_observed`)
+        elif tc is not None:
+            self._hprox[:, tc % (self._latency + 1)] = self._prox
+        else:
+            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
+        self._t += self._on  # idle slots stay at t = 0
+        self._clock += 1
+        ended += self._deadline.pop(self._clock, ())
+        reward = step_reward(False, ep.weights, motors, self._light)
+        self._fitness += reward
+        return reward
+
+    def _last_sensing(self: Lockstep, ep: Episode, i: int, s: _Slot, ms: mujoco.MjModel
+                      ) -> None:
+        """An ending episode's last, sensing mj_step1 at its new pose (the split order's),
+        on its own MjData: a failure marks the slot, a trace gets the last readings."""
+        try:
+            mujoco.mj_step1(ms, s.data)
+        except mujoco.FatalError as exc:
+            log.warning("MuJoCo error in a rollout: %s", exc)
+            s.failed = True
+            return
+        w = s.wmv
+        if w[3] or w[4] or w[5]:
+            s.failed = True
+        elif s.rec is not None:
+            tn = int(self._t[i])
+            _, gain, offset, _ = self._tables[s.job.seed]
+            r = s.rays[None]
+            last = (ep.ir.readings(r, gain[tn][None], offset[tn][None]) if gain is not None
+                    else ep.ir.readings(r))
+            s.rec["proximity"].append(last[0])
 
     def _pull(self: Lockstep, i: int, s: _Slot) -> None:
         """Row `i`'s state into its slot's MjData, warnings cleared (as after its reset)."""
