@@ -67,16 +67,7 @@ class LaggedOrder:
         same numbers as the composer's numpy), which saves a dozen numpy calls per step.
         """
         m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
-        self._network(act)
-        c0 = 1 + self.n_in
-        motors = self._S[:, c0:c0 + 2]
-        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
-        # the commanded wheel speeds of all rows in two numpy calls
-        speed = motors * ep.max_speed
-        if ep.quantize:
-            np.rint(speed, out=speed)
-        sl = speed.tolist()
-        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
+        motors, sl, tl = self._commands(ep, act)
         if self._lamp_table:
             for i in act:
                 slots[i].mocap[:] = self._lamp_table[tl[i]]
@@ -193,16 +184,7 @@ class LaggedOrder:
         """
         m, ms, ep, slots = self.model, self._sensing, self.episode, self.slots
         b = self._bt
-        self._network(act)
-        c0 = 1 + self.n_in
-        motors = self._S[:, c0:c0 + 2]
-        # motor signals (tanh outputs, so Episode.act's clip to [-1, 1] is the identity), then
-        # the commanded wheel speeds of all rows in two numpy calls
-        speed = motors * ep.max_speed
-        if ep.quantize:
-            np.rint(speed, out=speed)
-        sl = speed.tolist()
-        tl = self._t.tolist()  # index of this step: its first mj_step1 senses at p(t)
+        motors, sl, tl = self._commands(ep, act)
         if self._lamp_table:
             for i in act:
                 self._bmocap[i] = self._lamp_table[tl[i]]
@@ -325,6 +307,19 @@ class LaggedOrder:
                 continue
             self._last_sensing(ep, i, s, ms)
         return self._finish(act, finish)
+
+    def _commands(self: Lockstep, ep: Episode, act: list[int]
+                  ) -> tuple[np.ndarray, list[list[float]], list[int]]:
+        """The networks' step, then the motor signals (tanh outputs, so Episode.act's clip to
+        [-1, 1] is the identity), every row's commanded wheel speeds (two numpy calls, then
+        Python floats) and each row's step index (its first mj_step1 senses at p(t))."""
+        self._network(act)
+        c0 = 1 + self.n_in
+        motors = self._S[:, c0:c0 + 2]
+        speed = motors * ep.max_speed
+        if ep.quantize:
+            np.rint(speed, out=speed)
+        return motors, speed.tolist(), self._t.tolist()
 
     def _read_and_score(self: Lockstep, ep: Episode, act: list[int], t: np.ndarray,
                         tc: int | None, motors: np.ndarray, ended: list[int]) -> np.ndarray:
