@@ -154,19 +154,25 @@ def _wait_for_generation(ck: Path, generation: int, proc: subprocess.Popen,
     pytest.fail("no checkpoint appeared")
 
 
+def _kill_9_after(args: list[str], out: Path, generation: int, pause: float = 0.0) -> int:
+    """Start evolve with `args` into `out`, kill -9 it once its checkpoint stands at
+    `generation` (after `pause` s); return the generation its checkpoint holds then."""
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *args, f"out={out}"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    _wait_for_generation(out / "checkpoint.json", generation, proc)
+    time.sleep(pause)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    return int(json.loads((out / "checkpoint.json").read_text())["generation"])
+
+
 def test_neat_resume_after_kill_9(tmp_path):
     args = ["task=obstacle", "algorithm=neat", "population=10", "steps=400", "log=none",
             "workers=1", "generations=5"]
     assert main([*args, f"out={tmp_path / 'full'}"]) == 0
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *args, f"out={out}"],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    _wait_for_generation(out / "checkpoint.json", 2, proc)
-    time.sleep(0.2)  # into the next generation
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(10)
-    done = json.loads((out / "checkpoint.json").read_text())["generation"]
+    done = _kill_9_after(args, out, 2, pause=0.2)  # into the next generation
     assert done < 5, "the run finished before it could be killed"
     assert main([f"resume={out}"]) == 0
     assert _history(out) == _history(tmp_path / "full")
@@ -184,13 +190,7 @@ def test_resume_reads_episode_seeds_from_the_checkpoint_not_the_folder(tmp_path)
     args = [*SMALL, "generations=4", "algorithm=neat", f"episodes_from={src}"]
     assert main([*args, f"out={tmp_path / 'full'}"]) == 0
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *args, f"out={out}"],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    _wait_for_generation(out / "checkpoint.json", 1, proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(10)
-    if json.loads((out / "checkpoint.json").read_text())["generation"] >= 4:
+    if _kill_9_after(args, out, 1) >= 4:
         pytest.skip("the run finished before it could be killed")
     src.rename(tmp_path / "moved")
     assert main([f"resume={out}"]) == 0
