@@ -226,18 +226,15 @@ def claim_metrics(run: Path, experiment: str, m: dict[str, Any]) -> dict[str, An
     from compare_metrics.json when measured with `m` on that generation; the bistable
     elements of every generation's best (element_history, no rollouts) for both experiments."""
     from .analysis import element_history
-    from .study import cached_metrics, measured
+    from .study import bistable_summary, cached_metrics, measured
 
     if cached_metrics(run, experiment, m, METRICS_FILE) is not None:
         print(f"reusing the measurement of {run.name}", flush=True)
     else:
         print(f"measuring {run.name}", flush=True)
     out = dict(measured(run, experiment, m, file=METRICS_FILE))
-    el = element_history(run)
-    out.update({"bistable_last": el["per_generation"][-1],
-                "bistable_generations": el["generations_with"] / max(len(el["generations"]), 1),
-                "bistable_persistence": el["longest_persistence"],
-                "bistable_population": el["population_share"]})
+    if "bistable_generations" not in out:  # the study measures them for obstacle runs only
+        out.update(bistable_summary(element_history(run)))
     return out
 
 

@@ -240,6 +240,16 @@ def _median(xs: list[float]) -> float:
     return float(statistics.median(xs)) if xs else math.nan
 
 
+def bistable_summary(hist: dict[str, Any]) -> dict[str, Any]:
+    """Claim 6's numbers from `analysis.element_history`: bistable elements in the last best,
+    the share of generations whose best holds one, the longest persistence, the population's
+    share (the study's and compare's column keys)."""
+    return {"bistable_last": hist["per_generation"][-1],
+            "bistable_generations": hist["generations_with"] / max(len(hist["generations"]), 1),
+            "bistable_persistence": hist["longest_persistence"],
+            "bistable_population": hist["population_share"]}
+
+
 def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
     from .analysis import drive_through, element_history, exploration, transfer_starts
     from .evaluation import Rollout
@@ -258,10 +268,7 @@ def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
             "collisions": int(sum(e.collided for e in ex)), "starts": len(ex),
             "clearance_m": _median([e.clearance for e in ex]),
             "backwards_obstacle": _median([e.backwards for e in ex]),
-            "bistable_last": hist["per_generation"][-1],
-            "bistable_generations": hist["generations_with"] / max(len(hist["generations"]), 1),
-            "bistable_persistence": hist["longest_persistence"],
-            "bistable_population": hist["population_share"],
+            **bistable_summary(hist),
             "bistable_driven": sum(d.driven for d in drive_through(genome, spec, trace)),
             "transfer_obstacle": tr.median, "transfer_obstacle_p10_p90": list(tr.spread),
             "twin_obstacle": tr.twin}
