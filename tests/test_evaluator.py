@@ -361,6 +361,18 @@ def test_pool_equals_local_and_replaces_a_dead_worker(tmp_path, monkeypatch, cap
     assert [r.fitness for r in fit] == [0.0, worst_fitness(unstable)]
 
 
+def test_pool_deals_each_worker_a_sample_of_the_call():
+    # a population listed by lineage puts long and short episodes in stretches: consecutive
+    # shares gave one of 2 workers 0.67-0.68 of the bench's work, dealt shares 0.52-0.54
+    spec = load_spec("obstacle", ["steps=50"])
+    for workers, n in ((2, 50), (3, 7), (2, 1), (4, 3)):
+        pool = PoolEvaluator(spec, workers=workers)  # no worker starts before run()
+        order = pool._dealt(n)
+        assert sorted(order) == list(range(n))
+        first = order[:pool._in_flight(n)]  # what worker 0 is sent first
+        assert first == list(range(0, n, workers))[:len(first)]
+
+
 def test_pool_gives_up_when_workers_keep_dying(tmp_path, monkeypatch):
     spec = load_spec("obstacle", ["steps=50"])
     token = tmp_path / "die"

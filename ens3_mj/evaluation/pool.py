@@ -164,6 +164,17 @@ class PoolEvaluator:
         batch = max(1, min(self.slots or DEFAULT_SLOTS, share))
         return batch + (max(1, batch // 4) if self.shares > 1 else 0)
 
+    def _dealt(self, n: int) -> list[int]:
+        """The order genomes leave the queue: dealt round the workers like cards (worker 0
+        gets 0, W, 2W, ...), so that each worker's share is a sample of the whole call and not
+        one stretch of it. A population is listed in an order that follows its lineage (the
+        bench's: generation bests, then the final population), and episodes that end at a
+        collision cost a fraction of full-length ones, so consecutive stretches can hold very
+        unequal work. Results do not depend on the order (a result depends only on genome
+        and seed)."""
+        w = self.workers
+        return [k for j in range(w) for k in range(j, n, w)]
+
     def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
         payload = [g.to_dict() for g in genomes]
         n = len(payload)
@@ -171,7 +182,7 @@ class PoolEvaluator:
         if not n:
             return []
         self._start()
-        queue = deque(range(n))
+        queue = deque(self._dealt(n))
         deaths: dict[int, int] = {}
         limit = self._in_flight(n)
 
