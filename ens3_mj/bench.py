@@ -18,7 +18,8 @@ repetitions, so a neighbour's load hits all of them alike):
   many starts   one genome from 8 starts with traces (the analysis and reproduce path):
                 `Rollout.run` one start after another against `Rollout.run_starts`
 
-so evaluator/limit is the share of the machine's C floor the evaluator reaches. It prints
+so evaluator/limit is the share of the machine's C floor the evaluator reaches (the median
+of the repetitions' ratios: each repetition times the two one after the other). It prints
 control steps per second, the ratios, the peak memory per worker, an estimate of a paper-scale
 obstacle run (200 generations x 50 x 5000 steps) and, without quick=true, the wall time of one
 such run (`python -m ens3_mj.evolve task=obstacle`, skip it with paper=false), then the CPU
@@ -418,9 +419,13 @@ def main(argv: list[str]) -> int:
           f"{identical}")
     print(f"many starts: run_starts {med['startsB'] / med['starts1']:.2f}x one rollout after "
           "another")
-    per_core = med["eval1"] / med["limit1"]
+    # each repetition's evaluator and limit ran one after the other: their ratio cancels the
+    # slow swings of a shared machine, which the ratio of two medians would mix in
+    pairs = sorted(e / lim for e, lim in zip(rates["eval1"], rates["limit1"], strict=True))
+    per_core = statistics.median(pairs)
     print(f"evaluator/limit (share of the same-work C floor): 1 worker / 1 thread {per_core:.2f}"
-          f" (CPU time; wall {med['eval1_wall'] / med['limit1_wall']:.2f}), {workers} workers / "
+          f" (CPU time, median of the repetitions' ratios, {pairs[0]:.2f} to {pairs[-1]:.2f};"
+          f" wall {med['eval1_wall'] / med['limit1_wall']:.2f}), {workers} workers / "
           f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.85)")
     scaling = med["evalN"] / med["eval1_wall"]
     probe_end = free_parallelism(workers) if workers > 1 else 1.0
