@@ -1,0 +1,75 @@
+"""Where one control step of the lagged order goes (BENCHMARKS.md, issue 13, fourth pass).
+
+    python benchmarks/sections.py [steps=2000] [reps=3]
+
+On the bench's world, population and seed, one `Lockstep` batch of 50 (the Batch path):
+wall-clock timers (`time.perf_counter`, 0.12 us a call here; `time.thread_time` costs 0.86 us
+and would add several us per control step) around the parts of `_step_lagged`, then the
+same-work limit (`bench.limit_time`) in the same process. Figures in us per robot and control
+step; each part is inclusive of the parts it calls (`_commands` holds `_network`).
+Nothing is written; the timers wrap the methods of this process only.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+
+from ens3_mj import bench
+from ens3_mj.config import load_spec
+from ens3_mj.evaluation import Lockstep, lagged
+
+PARTS = {
+    lagged.LaggedOrder: ("_step_lagged", "_step_lagged_loop", "_bstep", "_own_substep",
+                         "_read_and_score", "_commands", "_last_sensing"),
+    Lockstep: ("_network", "_fill", "_finish"),
+}
+
+
+def _arg(name: str, default: int) -> int:
+    for a in sys.argv[1:]:
+        if a.startswith(name + "="):
+            return int(a.split("=", 1)[1])
+    return default
+
+
+def main() -> None:
+    steps, reps = _arg("steps", 2000), _arg("reps", 3)
+    spec = load_spec("obstacle", [f"steps={steps}"])
+    pop, _ = bench.bench_population(50)
+    engine = Lockstep(spec)
+    spent: collections.Counter = collections.Counter()
+    clock = time.perf_counter
+
+    def timed(f, name):
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[name] += clock() - t0
+        return wrapper
+
+    for cls, names in PARTS.items():
+        for name in names:
+            setattr(cls, name, timed(getattr(cls, name), name))
+    engine.run(pop[:4], 0)  # warm-up
+    recorded = bench.record_controls(spec, engine.model, pop, 0)
+    sensing = bench.sensing_model(engine.model)
+    n_limit = sum(len(r.ctrl) for r in recorded)
+    for rep in range(reps):
+        spent.clear()
+        t0 = clock()
+        res = engine.run(pop, 0)
+        total = clock() - t0
+        n = sum(r.steps for r in res)
+        limit = bench.limit_time(engine.model, sensing, recorded, spec.substeps, 1, clock)
+        print(f"rep {rep}: evaluator {1e6 * total / n:.2f} us per robot and control step, "
+              f"limit {1e6 * limit / n_limit:.2f} (same process, just after)")
+        for name, s in spent.most_common():
+            print(f"  {name:18s} {1e6 * s / n:6.2f}")
+
+
+if __name__ == "__main__":
+    main()
