@@ -361,15 +361,45 @@ def test_pool_equals_local_and_replaces_a_dead_worker(tmp_path, monkeypatch, cap
     assert [r.fitness for r in fit] == [0.0, worst_fitness(unstable)]
 
 
+class _RecordingPool(PoolEvaluator):
+    """The pool, with the genome keys of every "jobs" message each worker is sent recorded."""
+
+    def _spawn(self):
+        w = super()._spawn()
+        real, sent = w.conn, []
+
+        class Conn:  # passes everything through to the real connection
+            def send(self, msg):
+                if msg[0] == "jobs":
+                    sent.append([k for k, _ in msg[2]])
+                real.send(msg)
+
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+        w.conn, w.sent = Conn(), sent
+        return w
+
+
 def test_pool_deals_each_worker_a_sample_of_the_call():
     # a population listed by lineage puts long and short episodes in stretches: consecutive
     # shares gave one of 2 workers 0.67-0.68 of the bench's work, dealt shares 0.52-0.54
-    spec = load_spec("obstacle", ["steps=50"])
-    for workers, n in ((2, 50), (3, 7), (2, 1), (4, 3)):
+    spec = load_spec("obstacle", ["steps=40"])
+    pop = population(spec, 10)
+    local = LocalEvaluator(spec).evaluate(pop, 3)
+    pool = _RecordingPool(spec, workers=2)
+    try:
+        assert pool.evaluate(pop, 3) == local
+        firsts = sorted(w.sent[0] for w in pool._pool)  # what each worker was sent first
+    finally:
+        pool.close()
+    assert firsts == [[0, 2, 4, 6, 8], [1, 3, 5, 7, 9]]
+    for workers, n, shares in ((3, 7, 1), (4, 3, 1), (2, 1, 1), (3, 50, 2)):
         pool = PoolEvaluator(spec, workers=workers)  # no worker starts before run()
+        pool.shares = shares
         order = pool._dealt(n)
-        assert sorted(order) == list(range(n))
-        first = order[:pool._in_flight(n)]  # what worker 0 is sent first
+        assert sorted(order) == list(range(n))  # every genome once
+        first = order[:pool._in_flight(n)]  # what worker 0 is sent first: strided
         assert first == list(range(0, n, workers))[:len(first)]
 
 

@@ -165,13 +165,13 @@ class PoolEvaluator:
         return batch + (max(1, batch // 4) if self.shares > 1 else 0)
 
     def _dealt(self, n: int) -> list[int]:
-        """The order genomes leave the queue: dealt round the workers like cards (worker 0
-        gets 0, W, 2W, ...), so that each worker's share is a sample of the whole call and not
-        one stretch of it. A population is listed in an order that follows its lineage (the
-        bench's: generation bests, then the final population), and episodes that end at a
-        collision cost a fraction of full-length ones, so consecutive stretches can hold very
-        unequal work. Results do not depend on the order (a result depends only on genome
-        and seed)."""
+        """The order genomes leave the queue: with stride W (0, W, 2W, ..., then 1, 1 + W, ...),
+        so that each worker's share is spread over the whole call and is not one stretch of
+        it (with 2 workers and shares = 1, worker j gets exactly the genomes k = j mod 2). A
+        population is listed in an order that follows its lineage (the bench's: generation
+        bests, then the final population), and episodes that end at a collision cost a
+        fraction of full-length ones, so consecutive stretches can hold very unequal work.
+        Results do not depend on the order (a result depends only on genome and seed)."""
         w = self.workers
         return [k for j in range(w) for k in range(j, n, w)]
 
