@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import os
 import statistics
-import sys
 import time
 
 import numpy as np
 
 from ens3_mj import bench
+from ens3_mj.cli import Key, parse_keys
 from ens3_mj.config import load_spec
+from ens3_mj.errors import run_cli
 from ens3_mj.evaluation import LocalEvaluator, Lockstep, PoolEvaluator
 from ens3_mj.evaluation import engine as engine_mod
 
@@ -38,19 +39,24 @@ class ConsecutivePool(PoolEvaluator):
         return list(range(n))
 
 
-def _arg(name: str, default: int) -> int:
-    for a in sys.argv[1:]:
-        if a.startswith(name + "="):
-            return int(a.split("=", 1)[1])
-    return default
+KEYS = (Key("steps", int, 1000, "control steps per episode", lo=1),
+        Key("reps", int, 5, "alternations of the variants", lo=1))
+
+
+def shares(pool: PoolEvaluator, n: int) -> tuple[list[int], list[int]]:
+    """The genomes each of a 2-worker pool's workers is sent first, from the pool's own
+    order and batch size (all of them for the bench population: shares = 1)."""
+    order, limit = pool._dealt(n), pool._in_flight(n)
+    return order[:limit], order[limit:2 * limit]
 
 
 def stats(xs: list[float]) -> str:
     return f"median {statistics.median(xs):.2f} min {min(xs):.2f}"
 
 
-def main() -> None:
-    steps, reps = _arg("steps", 1000), _arg("reps", 5)
+def main(argv: list[str]) -> int:
+    opts = parse_keys(argv, KEYS).values
+    steps, reps = opts["steps"], opts["reps"]
     spec = load_spec("obstacle", [f"steps={steps}"])
     pop, _ = bench.bench_population(50)
     seed = 0
@@ -62,14 +68,14 @@ def main() -> None:
     local = LocalEvaluator(spec)
     ref = local.run(pop, seed)
     lengths = np.array([r.steps for r in ref])
-    halves = {"consecutive": (list(range(25)), list(range(25, 50))),
-              "dealt": (list(range(0, 50, 2)), list(range(1, 50, 2)))}
+    pools = {"consecutive": ConsecutivePool(spec, 2), "dealt": PoolEvaluator(spec, 2)}
+    halves = {name: shares(p, len(pop)) for name, p in pools.items()}
     for name, (a, b) in halves.items():
         sa, sb = int(lengths[a].sum()), int(lengths[b].sum())
         print(f"split {name}: worker shares {sa} / {sb} control steps, the larger "
               f"{max(sa, sb) / (sa + sb):.3f} of the work")
 
-    # one batch of 25: the Batch path against the loop, CPU time, alternately
+    # one worker's share (25 of the 50): the Batch path against the loop, CPU time, alternately
     eng = Lockstep(spec, model=local.engine.model)
     keep = engine_mod.BATCH_MIN
     per: dict[str, list[float]] = {}
@@ -95,7 +101,6 @@ def main() -> None:
               f"step (CPU); Batch/loop {stats(ratio)}; results equal")
 
     # the pool: consecutive against dealt shares, wall time, with the 1-worker figure
-    pools = {"consecutive": ConsecutivePool(spec, 2), "dealt": PoolEvaluator(spec, 2)}
     for p in pools.values():
         p.run(pop[:4], seed)  # start the workers
     walls: dict[str, list[float]] = {}
@@ -119,7 +124,8 @@ def main() -> None:
               f"steps/s, scaling over 1 worker {stats(scale)}")
     print(f"free parallelism after: {bench.free_parallelism(2):.2f} of 2; load average "
           f"{os.getloadavg()[0]:.2f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

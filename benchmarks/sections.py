@@ -13,11 +13,12 @@ Nothing is written; the timers wrap the methods of this process only.
 from __future__ import annotations
 
 import collections
-import sys
 import time
 
 from ens3_mj import bench
+from ens3_mj.cli import Key, parse_keys
 from ens3_mj.config import load_spec
+from ens3_mj.errors import run_cli
 from ens3_mj.evaluation import Lockstep, lagged
 
 PARTS = {
@@ -27,15 +28,13 @@ PARTS = {
 }
 
 
-def _arg(name: str, default: int) -> int:
-    for a in sys.argv[1:]:
-        if a.startswith(name + "="):
-            return int(a.split("=", 1)[1])
-    return default
+KEYS = (Key("steps", int, 2000, "control steps per episode", lo=1),
+        Key("reps", int, 3, "repetitions", lo=1))
 
 
-def main() -> None:
-    steps, reps = _arg("steps", 2000), _arg("reps", 3)
+def main(argv: list[str]) -> int:
+    opts = parse_keys(argv, KEYS).values
+    steps, reps = opts["steps"], opts["reps"]
     spec = load_spec("obstacle", [f"steps={steps}"])
     pop, _ = bench.bench_population(50)
     engine = Lockstep(spec)
@@ -69,7 +68,8 @@ def main() -> None:
               f"limit {1e6 * limit / n_limit:.2f} (same process, just after)")
         for name, s in spent.most_common():
             print(f"  {name:18s} {1e6 * s / n:6.2f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)
