@@ -19,6 +19,14 @@ def fail(message: str) -> NoReturn:
     raise UserError(message)
 
 
+def clip(text: str, width: int = 160) -> str:
+    """`text` on one line, at most `width` characters, cut at a word boundary and marked with
+    "…" (a library's message quoted in a one-line error never ends mid-word)."""
+    import textwrap
+
+    return textwrap.shorten(" ".join(str(text).split()), width=width, placeholder=" …")
+
+
 Describe = Callable[[BaseException], "tuple[int, str | None] | None"]
 
 

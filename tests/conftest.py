@@ -35,3 +35,27 @@ def _work_in_a_temporary_folder(tmp_path_factory, monkeypatch):
     monkeypatch.chdir(tmp_path_factory.mktemp("cwd"))
     yield
     assert _runs_listing() == before, f"a test changed the repository's {ROOT / 'runs'}"
+
+
+def pytest_report_header(config) -> list[str]:
+    """Which installed packages differ from docs/tested-versions.txt (the set the suite last
+    passed with, written by .ci/fresh): a red run after a new release names its suspect."""
+    from importlib import metadata
+
+    tested = ROOT / "docs" / "tested-versions.txt"
+    if not tested.is_file():
+        return []
+    differ = []
+    for line in tested.read_text().splitlines():
+        name, sep, want = line.strip().partition("==")
+        if not sep:
+            continue
+        try:
+            have = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            have = "missing"
+        if have != want:
+            differ.append(f"{name} {have} (tested {want})")
+    if not differ:
+        return [f"packages: as in {tested.relative_to(ROOT)}"]
+    return [f"packages not as in {tested.relative_to(ROOT)}: " + ", ".join(differ)]

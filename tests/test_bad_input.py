@@ -494,8 +494,27 @@ def test_ray_address_that_is_not_ray_is_bounded(tmp_path):
         srv.close()
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
-    assert len(lines) == 1 and "no Ray cluster answered within" in lines[0], r.stderr
+    assert len(lines) == 1, r.stderr
+    # the project's words, whichever way Ray refuses (older Ray hangs until the probe's
+    # deadline, 2.61 answers at once with an AuthenticationError): the address, the fix
+    line = lines[0]
+    assert line.startswith("error: ") and f"ray_address=127.0.0.1:{port}" in line, line
+    assert line.rstrip().endswith("leave ray_address unset"), line
+    if "no Ray cluster answered within" not in line:  # Ray's own message, quoted whole-word
+        quoted = line.split(" (", 1)[1].rsplit("); check", 1)[0]
+        assert len(quoted) <= 160, quoted  # clip(): at most 160, cut between words
     assert wall < 35, wall
+
+
+def test_clip_cuts_a_library_message_at_a_word_boundary():
+    from ens3_mj.errors import clip
+
+    msg = "Token authentication is enabled on this client " * 10
+    out = clip(msg, 80)
+    assert len(out) <= 80 and out.endswith(" …")
+    words = set(msg.split())
+    assert all(w in words for w in out[:-2].split()), out  # no word cut in half
+    assert clip("short\nmessage") == "short message"
 
 
 # -- non-finite network outputs -------------------------------------------------------------

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 from ..config import TaskSpec
 from ..ens3.genome import Genome
-from ..errors import UserError
+from ..errors import UserError, clip
 from .engine import DEFAULT_SLOTS, Lockstep
 from .pool import DIE_ENV, _die_if_asked, _maxrss_kb, _pack, _unpack
 from .results import EvalResult, RolloutResult, WorkersDied, _finished, evaluations, log
@@ -162,5 +162,5 @@ def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT,
                         "GCS port, 6379 by default) or leave ray_address unset") from None
     if probe.returncode != 0:
         last = (probe.stderr.strip().splitlines() or ["no message"])[-1]
-        raise UserError(f"cannot connect to Ray at ray_address={address} ({last[:200]}); check "
+        raise UserError(f"cannot connect to Ray at ray_address={address} ({clip(last)}); check "
                         "the cluster or leave ray_address unset")
