@@ -144,7 +144,8 @@ class TaskSpec:
                 terminate_on_collision=bool(c.get("terminate_on_collision", False)),
                 robot=robot,
                 arena=dict(c["arena"]),
-                fitness={k: float(v) for k, v in (c.get("fitness") or {}).items()},
+                fitness={k: (str(v) if k == "variant" else float(v))
+                         for k, v in (c.get("fitness") or {}).items()},
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise UserError(f"task config is incomplete or malformed ({_one_line(exc)}); "
@@ -183,6 +184,7 @@ class TaskSpec:
             missing = {"alpha", "beta", "gamma"} - set(self.fitness)
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+        check_fitness_keys(self.experiment, self.fitness)
 
 
 def validate_robot_world(robot: dict[str, Any]) -> None:
@@ -265,6 +267,8 @@ MAX_SEED = 2**32 - 1  # numpy's legacy RandomState (episode seeds) takes seeds b
 MAX_POPULATION = 10_000
 MAX_GENERATIONS = 1_000_000
 MAX_STEPS = 100_000  # noise tables are drawn per step up front: 100k steps ~ 13 MB per seed
+MAX_EPISODES = 100  # episodes per evaluation (each one a full rollout)
+MAX_VALIDATION = 1000  # validation episodes per candidate
 MAX_HIDDEN = 1000  # also the genome files' limit (ens3_mj.ens3.genome.MAX_HIDDEN)
 WORKERS_PER_CORE = 4
 
@@ -401,10 +405,28 @@ def _inputs(key: str, v: Any) -> None:
         _fail_key(key, "must be [proximity] or [proximity, light]", v)
 
 
+#: The fitness keys of each experiment: F2's weights (light), F1's variants (obstacle).
+FITNESS_KEYS = {"light": ("alpha", "beta", "gamma", "forward_only"),
+                "obstacle": ("variant", "beta", "window")}
+
+
 def _fitness(key: str, v: Any) -> None:
+    from .episode import OBSTACLE_FITNESS
+
     weights: dict[str, Rule | Callable[[str, Any], None]] = {
         n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}
-    _fields(key, v, {**weights, "forward_only": Rule("bool")}, ())
+    _fields(key, v, {**weights, "forward_only": Rule("bool"),
+                     "variant": Rule("choice", choices=OBSTACLE_FITNESS),
+                     "window": Rule("int", 1, 1000, hint="control steps")}, ())
+
+
+def check_fitness_keys(experiment: str, fitness: dict[str, Any] | None) -> None:
+    """A fitness key of the other experiment would be ignored: refuse it."""
+    allowed = FITNESS_KEYS.get(experiment, ())
+    bad = [k for k in (fitness or {}) if k not in allowed]
+    if bad:
+        raise UserError(f"fitness.{bad[0]} is not a setting of the {experiment} experiment "
+                        f"(its fitness keys: {', '.join(allowed)}); remove it")
 
 
 def _ir(key: str, v: Any) -> None:
@@ -450,6 +472,10 @@ SCHEMA: dict[str, Rule] = {
     "ray_address": Rule("str", null=True),
     "out": Rule("str", null=True),
     "terminate_on_collision": Rule("bool"),
+    "episodes": Rule("int", 1, MAX_EPISODES, hint="1 = the paper's one episode"),
+    "episodes_aggregate": Rule("choice", choices=("mean", "min", "median")),
+    "validation.episodes": Rule("int", 0, MAX_VALIDATION, hint="0 = off"),
+    "validation.top": Rule("int", 1, MAX_POPULATION),
     "log.rrd": Rule("bool"),
     "log.spawn": Rule("bool"),
     "log.connect": Rule("str", null=True),
@@ -483,6 +509,8 @@ SCHEMA: dict[str, Rule] = {
 }
 #: Keys a task may leave out (they have a default in the code).
 OPTIONAL = {"ray_address", "out", "terminate_on_collision", "fitness", "schedule",
+            # the evaluation protocol (issue 23): a run saved before it is the paper's
+            "episodes", "episodes_aggregate", "validation.episodes", "validation.top",
             # keys added with issue 11/12: a run saved before them has none (config.py
             # _robot_keys gives such a run its old world back)
             "robot.noise.motor", "robot.latency_steps", "robot.ir_model", "robot.ir",
@@ -561,6 +589,7 @@ def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
         missing = {"alpha", "beta", "gamma"} - set(cfg.get("fitness") or {})
         if missing:
             raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
+    check_fitness_keys(cfg["experiment"], cfg.get("fitness"))
     _check_start_room(cfg["arena"])
     return cfg
 

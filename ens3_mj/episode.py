@@ -38,6 +38,7 @@ from .arenas import sample_start_pose
 from .config import TaskSpec
 from .robot import PULSES_PER_M, SPEED_PERIOD
 from .sensors import (
+    PROX_MAX,
     DataViews,
     IrModel,
     IrParams,
@@ -77,6 +78,75 @@ def motor_commands(speed: np.ndarray, noise: np.ndarray | None, level: float) ->
 #: SeedSequence spawn key of the per-episode IR sensor draws (gains and floors): a child of
 #: the episode seed of its own, so adding it left the start pose and noise streams unchanged.
 IR_STREAM = 11
+
+
+#: The obstacle task's fitness variants: the paper's F1 and two for the search study
+#: (docs/fitness.md): a straightness term as F2's, and Floreano and Mondada's (1994) Khepera
+#: fitness. Their turning term reads a moving average of the motor signals over `window`
+#: control steps, not one step: per step, a wheel that flips between +1 and -1 each control
+#: step scores full marks while the robot pivots in place (measured, issue 23).
+OBSTACLE_FITNESS = ("f1", "straight", "fm")
+
+
+@dataclass(frozen=True)
+class ObstacleFitness:
+    """The obstacle task's per-step fitness: `variant` (OBSTACLE_FITNESS), `beta` (the
+    straightness weight) and `window` (control steps of the turning term's average)."""
+
+    variant: str = "f1"
+    beta: float = 1.0
+    window: int = 10
+
+    @classmethod
+    def of(cls, spec: TaskSpec) -> ObstacleFitness:
+        f = spec.fitness
+        return cls(str(f.get("variant", "f1")), float(f.get("beta", 1.0)),
+                   int(f.get("window", 10)))
+
+    @property
+    def windowed(self) -> bool:
+        """Whether the reward reads the moving average (every variant but the paper's F1)."""
+        return self.variant != "f1"
+
+
+def window_mean(ring: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The mean of the last n motor signals from rings (..., W, 2) that hold step s's signals
+    at index (s - 1) % W (zeros where none yet): summed in index order, one elementwise add at
+    a time, so one robot and a batch give the same bits."""
+    acc = ring[..., 0, :]
+    for k in range(1, ring.shape[-2]):
+        acc = acc + ring[..., k, :]
+    return acc / np.asarray(n, dtype=float)[..., None]
+
+
+def ring_series(motors: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rings (T, W, 2) and counts (T,) that stepping an episode builds, from its motor
+    signals (T, 2): for a whole trace (the transfer check scores the robot with it)."""
+    motors = np.asarray(motors, dtype=float).reshape(-1, 2)
+    u = np.arange(len(motors))
+    ring = np.zeros((len(motors), window, 2))
+    for k in range(window):
+        src = u - ((u - k) % window)
+        ok = src >= 0
+        ring[ok, k] = motors[src[ok]]
+    return ring, np.minimum(u + 1, window)
+
+
+def obstacle_reward(f: ObstacleFitness, motors: np.ndarray, mean: np.ndarray | None,
+                    proximity: np.ndarray | None) -> np.ndarray:
+    """The obstacle task's per-step term, vectorised over leading axes: F1's M0 + M1; with
+    `straight`, + beta * (1 - dM) where dM = |mean0 - mean1| / 2 in [0, 1]; with `fm`,
+    (M0 + M1) * (1 - sqrt(dM)) * (1 - i), i the highest proximity reading / PROX_MAX at the
+    start of the step (the newest the robot has when it acts, as on the real Khepera)."""
+    motors = np.asarray(motors, dtype=float)
+    f1 = motors[..., 0] + motors[..., 1]
+    if f.variant == "f1":
+        return f1
+    dm = np.abs(mean[..., 0] - mean[..., 1]) * 0.5
+    if f.variant == "straight":
+        return f1 + f.beta * (1.0 - dm)
+    i = np.minimum(np.asarray(proximity, dtype=float).max(axis=-1) / PROX_MAX, 1.0)
+    return f1 * (1.0 - np.sqrt(dm)) * (1.0 - i)
 
 
 def fitness_weights(spec: TaskSpec) -> tuple[float, ...]:
@@ -183,6 +253,8 @@ class Episode:
             self.lamp_mocap = int(model.body_mocapid[lamp0])
         self.weights = fitness_weights(spec)
         self.light_task = spec.experiment == "light"
+        self.obstacle_fitness = ObstacleFitness.of(spec)
+        self._ring = np.zeros((self.obstacle_fitness.window, 2))  # see window_mean
         self.rest_z = rest_height(spec, model, self.qpos_adr)
         self._motor_noise: np.ndarray | None = None
         self._history: deque = deque(maxlen=self.latency + 1)
@@ -265,6 +337,7 @@ class Episode:
         self.collided = False
         self.reward = 0.0
         self.fitness = 0.0
+        self._ring[:] = 0.0
         self.start(data, draws.start_pose)
         self._read(data)
         self._history.clear()
@@ -303,10 +376,18 @@ class Episode:
         """After the physics of a control step: read sensors, detect collision, score."""
         mujoco.mj_kinematics(self.model, data)
         self.t += 1
+        before = self.proximity  # the readings this step began with (the fm variant's i)
         self._read(data)
         self._history.append((self.proximity, self.light))
         self.collided = self.collided or self._collision(data)
-        self.reward = float(step_reward(self.light_task, self.weights, self.motors, self.light))
+        f = self.obstacle_fitness
+        if self.light_task or not f.windowed:
+            self.reward = float(step_reward(self.light_task, self.weights, self.motors,
+                                            self.light))
+        else:
+            self._ring[(self.t - 1) % f.window] = self.motors
+            mean = window_mean(self._ring[None], np.array([min(self.t, f.window)]))[0]
+            self.reward = float(obstacle_reward(f, self.motors, mean, before))
         self.fitness += self.reward
 
     def done(self) -> bool:

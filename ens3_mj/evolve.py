@@ -41,6 +41,7 @@ from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for o
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
     HISTORY_COLUMNS,
+    HISTORY_REQUIRED,
     RESUME_KEYS,
     HistoryRow,
     RunDir,
@@ -86,9 +87,10 @@ def print_help(task: str) -> int:
 
 # -- the history row --------------------------------------------------------------------------
 
-def history_row(r: GenerationResult) -> dict[str, Any]:
+def history_row(r: GenerationResult, val_fitness: float | None = None, episodes: int = 1
+                ) -> dict[str, Any]:
     """The history.csv / checkpoint row of a finished generation (ens3_mj.rundir.HistoryRow)."""
-    return HistoryRow.from_result(r).as_row()
+    return HistoryRow.from_result(r, val_fitness, episodes).as_row()
 
 
 # -- the run ---------------------------------------------------------------------------------
@@ -168,14 +170,16 @@ def _main(task: str | None, resume: str | None, overrides: list[str], argv: list
         history: list[dict] = []
         timing: list[dict] = []
         best: dict = {"generation": -1, "fitness": -math.inf, "genome": None}
+        best_train = best
     else:
-        validate_checkpoint(ck, cfg, spec.input_labels, OUTPUTS, HISTORY_COLUMNS)
+        validate_checkpoint(ck, cfg, spec.input_labels, OUTPUTS, HISTORY_REQUIRED)
         try:
             algo = restore_algorithm(cfg, ck["state"])
         except (ValueError, OverflowError) as exc:
             raise UserError(f"checkpoint {run.checkpoint} holds a bad state ({exc}); the "
                             "checkpoint is corrupt: restore it or start a new run") from None
         history, timing, best = ck["history"], ck.get("timing", []), ck["best"]
+        best_train = ck.get("best_train", best)
         if algo.generation >= int(cfg["generations"]):  # nothing to run: write nothing either
             emit(f"{run.path} has finished its {algo.generation} generations; nothing to "
                  f"resume (add generations=N with N > {algo.generation} to go on)")
@@ -192,9 +196,9 @@ def _main(task: str | None, resume: str | None, overrides: list[str], argv: list
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
     _writing(run, "config.yaml", run.create, cfg)
     if ck is not None or not claim:
-        return evolve(cfg, spec, algo, run, history, timing, best), run
+        return evolve(cfg, spec, algo, run, history, timing, best, best_train), run
     try:
-        code = evolve(cfg, spec, algo, run, history, timing, best)
+        code = evolve(cfg, spec, algo, run, history, timing, best, best_train)
     except BaseException:
         _abandon(run)
         raise
@@ -232,10 +236,19 @@ def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
 
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, history: list[dict],
-           timing: list[dict], best: dict) -> int:
+           timing: list[dict], best: dict, best_train: dict | None = None) -> int:
+    """The loop: ask, evaluate (K episodes each), tell, validate the generation's top, write
+    the generation. `best` is the run's winner (by validation score when validation is on),
+    `best_train` the highest training score (the paper's pick)."""
+    from .algorithms.base import costs_of
     from .evaluation import make_evaluator
+    from .evaluation.protocol import Episodes, ProtocolConfig, Validator
     from .evaluation.replays import BackgroundReplays
     from .recording import make_recorder
+
+    proto = ProtocolConfig.from_config(cfg)
+    if best_train is None:
+        best_train = best
 
     generations = int(cfg["generations"])
     # the recorder first: a viewer that cannot be reached must fail before workers start
@@ -244,11 +257,14 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
         emit(f"evaluating generation {algo.generation}: {algo.population_size} networks x "
              f"{spec.steps} steps each (a line per finished generation follows)")
     try:
-        evaluator = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"],
-                                   cfg.get("ray_address"))
+        evaluator = Episodes(make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"],
+                                            cfg.get("ray_address")),
+                             proto.episodes, proto.aggregate)
     except BaseException:
         recorder.close()  # a refused Ray address: the recording is closed, not left to exit
         raise
+    validator = (Validator(evaluator, proto.validation_episodes, proto.validation_top,
+                           costs_of(cfg)) if proto.validation_episodes else None)
     replays = BackgroundReplays(spec, recorder.log_replay) if recorder.replay_every else None
     t_start = time.perf_counter()
     done_here = 0
@@ -257,16 +273,26 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
             t0 = time.perf_counter()
             seed, genomes = algo.ask()
             result = algo.tell(evaluator.evaluate(genomes, seed))  # EvalResult per genome
+            picked = validator.pick(genomes, result.fitness) if validator else None
             wall = time.perf_counter() - t0
-            row = history_row(result)
+            row = history_row(result, None if picked is None else picked.fitness,
+                              proto.episodes)
             history.append(row)
             timing.append({"generation": result.generation, "wall_s": f"{wall:.3f}",
                            "evals_per_s": f"{len(genomes) / wall:.2f}"})
-            if result.best_fitness > best["fitness"]:
-                best = {"generation": result.generation, "fitness": result.best_fitness,
-                        "genome": result.best_genome.to_dict()}
+            if result.best_fitness > best_train["fitness"]:
+                best_train = {"generation": result.generation, "fitness": result.best_fitness,
+                              "genome": result.best_genome.to_dict()}
+            if picked is None:
+                best = best_train
+            elif picked.fitness > best["fitness"]:
+                best = {"generation": result.generation, "fitness": picked.fitness,
+                        "genome": genomes[picked.index].to_dict(),
+                        "training_fitness": result.fitness[picked.index],
+                        "validation_episodes": proto.validation_episodes}
             _writing(run, f"generation {result.generation}", run.write_generation,
-                     history, timing, result, best, algo.state_dict())
+                     history, timing, result, best, algo.state_dict(),
+                     None if picked is None else best_train)
             recorder.log_generation(result, wall)
             if replays is not None and recorder.replay_due(result.generation):
                 replays.submit(result.generation, result.best_genome, seed)

@@ -9,7 +9,9 @@ analysis and the notebooks read it back through the same class, so the format is
     RUN_DIR/history.csv            one `HistoryRow` per generation (deterministic)
     RUN_DIR/timing.csv             generation, wall_s, evals_per_s (wall clock)
     RUN_DIR/genomes/gen_NNNN.json  the best of every generation (from 0)
-    RUN_DIR/best.json              the best overall
+    RUN_DIR/best.json              the winner: the best by validation score (validation on)
+                                   or the highest training score (validation off)
+    RUN_DIR/best_train.json        with validation on: the highest training score
     RUN_DIR/checkpoint.json        written last after every generation, atomically
     RUN_DIR/.lock                  held (flock) by the process that runs the folder
 """
@@ -40,6 +42,7 @@ HISTORY = "history.csv"
 TIMING = "timing.csv"
 GENOMES = "genomes"
 BEST = "best.json"
+BEST_TRAIN = "best_train.json"  # with validation on: the highest training score, labelled so
 CHECKPOINT = "checkpoint.json"
 LOCK_NAME = ".lock"
 CHECKPOINT_FORMAT = "ens3-mj-checkpoint"
@@ -72,9 +75,14 @@ class HistoryRow:
     mean_hidden: float
     mean_synapses: float
     evaluations: int
+    #: the validation score of the generation's validated pick (mean task fitness over the
+    #: fixed validation episodes, less size costs); empty when validation is off or in runs
+    #: made before it (ens3_mj.evaluation.protocol)
+    val_fitness: float | None = None
 
     @classmethod
-    def from_result(cls, r: GenerationResult) -> HistoryRow:
+    def from_result(cls, r: GenerationResult, val_fitness: float | None = None,
+                    episodes: int = 1) -> HistoryRow:
         return cls(
             generation=r.generation, episode_seed=r.episode_seed,
             best_fitness=float(r.best_fitness), mean_fitness=float(r.mean_fitness),
@@ -83,23 +91,33 @@ class HistoryRow:
             best_hidden=r.n_hidden[r.best_index], best_synapses=r.n_synapses[r.best_index],
             mean_hidden=float(statistics.fmean(r.n_hidden)),
             mean_synapses=float(statistics.fmean(r.n_synapses)),
-            evaluations=r.population_size)
+            evaluations=r.population_size * episodes,
+            val_fitness=None if val_fitness is None else float(val_fitness))
 
     @classmethod
     def parse(cls, row: dict[str, Any]) -> HistoryRow:
         """From a CSV row (strings) or a checkpoint's history entry; KeyError / ValueError /
         TypeError for a row that is not one."""
-        return cls(**{f.name: (int if f.type == "int" else float)(row[f.name])
-                      for f in fields(cls)})
+        def value(f: Any) -> Any:
+            if f.name in OPTIONAL_COLUMNS and row.get(f.name) in (None, ""):
+                return None
+            return (int if f.type == "int" else float)(row[f.name])
+
+        return cls(**{f.name: value(f) for f in fields(cls)})
 
     def as_row(self) -> dict[str, Any]:
         """The row as history.csv and the checkpoint keep it: whole numbers as ints, the
-        rest as the shortest repr that reads back to the same float (never rounded)."""
-        return {f.name: (v if f.type == "int" else repr(float(v)))
+        rest as the shortest repr that reads back to the same float (never rounded); an
+        absent optional value as an empty field."""
+        return {f.name: ("" if v is None else v if f.type == "int" else repr(float(v)))
                 for f in fields(self) for v in [getattr(self, f.name)]}
 
 
 HISTORY_COLUMNS = [f.name for f in fields(HistoryRow)]
+#: columns a row may leave empty (and that runs made before them lack)
+OPTIONAL_COLUMNS = frozenset({"val_fitness"})
+#: the columns every history row has
+HISTORY_REQUIRED = [c for c in HISTORY_COLUMNS if c not in OPTIONAL_COLUMNS]
 
 
 def _csv(columns: list[str], rows: list[dict]) -> str:
@@ -141,6 +159,10 @@ class RunDir:
     @property
     def best_file(self) -> Path:
         return self.path / BEST
+
+    @property
+    def best_train_file(self) -> Path:
+        return self.path / BEST_TRAIN
 
     @property
     def lock_file(self) -> Path:
@@ -227,12 +249,14 @@ class RunDir:
         return list(csv.DictReader(io.StringIO(read_text_capped(self.timing_file, "timing"))))
 
     def columns(self, name: str = HISTORY) -> dict[str, np.ndarray]:
-        """history.csv (or another CSV of the run, e.g. timing.csv) as columns of floats."""
+        """history.csv (or another CSV of the run, e.g. timing.csv) as columns of floats (an
+        empty field, e.g. val_fitness with validation off, as NaN)."""
         import numpy as np
 
         with open(self.path / name) as f:
             rows = list(csv.DictReader(f))
-        return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+        return ({k: np.array([float(r[k]) if r[k] not in (None, "") else np.nan for r in rows])
+                 for k in rows[0]} if rows else {})
 
     def wall_seconds(self) -> float:
         """Evolution wall time (the sum of timing.csv: resumed parts add up); NaN without one."""
@@ -251,17 +275,29 @@ class RunDir:
         atomic_write_text(self.config_file, OmegaConf.to_yaml(OmegaConf.create(doc)))
 
     def write_generation(self, history: list[dict], timing: list[dict], result: GenerationResult,
-                         best: dict, state: dict) -> None:
-        """Everything of one finished generation; the checkpoint goes last."""
+                         best: dict, state: dict, best_train: dict | None = None) -> None:
+        """Everything of one finished generation; the checkpoint goes last. `best_train`
+        (validation on): the highest training score, kept beside the validated `best`."""
         self._with_meta(result.best_genome, result.generation, result.best_fitness,
                         result.best_task_fitness).save(self.genome_file(result.generation))
-        self._with_meta(Genome.from_dict(best["genome"]), best["generation"],
-                        best["fitness"]).save(self.best_file)
+        winner = self._with_meta(Genome.from_dict(best["genome"]), best["generation"],
+                                 best["fitness"])
+        if best_train is not None:
+            winner.meta.update(selected_by="validation",
+                               validation_episodes=int(best["validation_episodes"]),
+                               training_fitness=float(best["training_fitness"]))
+            trained = self._with_meta(Genome.from_dict(best_train["genome"]),
+                                      best_train["generation"], best_train["fitness"])
+            trained.meta["selected_by"] = "training (the highest single-evaluation score)"
+            trained.save(self.best_train_file)
+        winner.save(self.best_file)
         atomic_write_text(self.history_file, _csv(HISTORY_COLUMNS, history))
         atomic_write_text(self.timing_file, _csv(TIMING_COLUMNS, timing))
         ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
               "generation": result.generation + 1, "state": state, "history": history,
               "timing": timing, "best": best, "config_sha256": self.fingerprint}
+        if best_train is not None:
+            ck["best_train"] = best_train
         # allow_nan=False: a checkpoint never holds NaN or Infinity (not JSON)
         atomic_write_text(self.checkpoint, json.dumps(ck, allow_nan=False))
 

@@ -21,7 +21,7 @@ from . import __version__
 from .rundir import RunDir, run_name
 
 # keys whose value is shown in the first line of a run, in this order
-HEADLINE_KEYS = ("task", "seed", "population", "generations", "steps", "workers")
+HEADLINE_KEYS = ("task", "seed", "population", "generations", "steps", "episodes", "workers")
 
 
 # -- the default run folder -----------------------------------------------------------------
@@ -162,8 +162,10 @@ def progress_line(row: dict[str, Any], generations: int, evals_per_s: float, eta
     return (f"gen {g:>{w}} ({g + 1:>{w}}/{generations})  "
             f"best {float(row['best_fitness']):.1f}  mean {float(row['mean_fitness']):.1f}  "
             f"pop {row['population']}  net best {row['best_hidden']} hidden / "
-            f"{row['best_synapses']} synapses  eval/s {evals_per_s:.1f}  "
-            f"ETA {fmt_duration(eta_s)}")
+            f"{row['best_synapses']} synapses  "
+            + (f"val {float(row['val_fitness']):.1f}  " if row.get("val_fitness") not in
+               (None, "") else "")
+            + f"eval/s {evals_per_s:.1f}  ETA {fmt_duration(eta_s)}")
 
 
 def _shown(path: Path) -> str:
@@ -197,11 +199,19 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
     rd = RunDir(out)
     row = next((r for r in history if int(r["generation"]) == g), None)
     size = f" ({row['best_hidden']} hidden / {row['best_synapses']} synapses)" if row else ""
+    if "validation_episodes" in best:
+        won = (f"winner {_shown(rd.best_file)}: validation score {float(best['fitness']):.1f} "
+               f"(mean of {best['validation_episodes']} fixed episodes; training score "
+               f"{float(best['training_fitness']):.1f}) from generation {g}{size}; "
+               f"{_shown(rd.best_train_file)}: the highest training score")
+    else:
+        won = (f"best fitness {float(best['fitness']):.1f} from generation {g}{size}, numbered "
+               f"as in history.csv: {_shown(rd.best_file)} = "
+               f"{rd.genome_file(g).relative_to(rd.path)}")
     lines = [
         f"done: {len(history)} generations of task={cfg['task']} seed={cfg['seed']} in "
         f"{fmt_duration(wall_s)} (this session)",
-        f"best fitness {float(best['fitness']):.1f} from generation {g}{size}, numbered as in "
-        f"history.csv: {_shown(rd.best_file)} = {rd.genome_file(g).relative_to(rd.path)}",
+        won,
         f"run folder {run}: config.yaml, history.csv, genomes/, best.json, {plot_note}",
         "next:",
     ]
@@ -235,6 +245,9 @@ def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     a.plot(gen, h["best_fitness"], lw=1.5, label="best")
     a.plot(gen, h["mean_fitness"], lw=1, label="mean")
     a.plot(gen, h["median_fitness"], lw=1, ls="--", label="median")
+    val = h.get("val_fitness")
+    if val is not None and not all(math.isnan(v) for v in val):
+        a.plot(gen, val, lw=1.5, ls=":", label="validation score of the pick")
     a.set(ylabel="fitness", title=f"{Path(run_dir).name}: fitness per generation")
     a.legend(fontsize=8)
     b.plot(gen, h["best_hidden"], lw=1.5, label="hidden neurons of the best")

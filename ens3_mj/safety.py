@@ -15,7 +15,12 @@ from typing import Any
 
 from .config import MAX_GENERATIONS, MAX_HIDDEN, MAX_POPULATION, MAX_SEED
 from .errors import UserError
-from .rundir import LOCK_NAME, TIMING_COLUMNS, HistoryRow  # the run folder owns its format
+from .rundir import (  # the run folder owns its format
+    LOCK_NAME,
+    OPTIONAL_COLUMNS,
+    TIMING_COLUMNS,
+    HistoryRow,
+)
 
 
 class RunLock:
@@ -142,7 +147,8 @@ def _short(v: Any) -> str:
 # on their own, with their own bounds); the timing columns after `generation` are numbers.
 _INT_COLUMNS = tuple(f.name for f in fields(HistoryRow)
                      if f.type == "int" and f.name not in ("generation", "episode_seed"))
-_NUM_COLUMNS = tuple(f.name for f in fields(HistoryRow) if f.type != "int")
+_NUM_COLUMNS = tuple(f.name for f in fields(HistoryRow)
+                     if f.type != "int" and f.name not in OPTIONAL_COLUMNS)
 _TIMING_NUM_COLUMNS = tuple(TIMING_COLUMNS[1:])
 
 
@@ -176,6 +182,9 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
             _int(row[c], f"history[{k}].{c}", 0, 10**9)
         for c in _NUM_COLUMNS:
             _num_text(row[c], f"history[{k}].{c}")
+        for c in OPTIONAL_COLUMNS:
+            if row.get(c) not in (None, ""):
+                _num_text(row[c], f"history[{k}].{c}")
     timing = _list(ck.get("timing", []), "timing")
     if timing:
         _list(timing, "timing", gen)
@@ -183,10 +192,13 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
             row = _dict(row, f"timing[{k}]", TIMING_COLUMNS)
             for c in _TIMING_NUM_COLUMNS:
                 _num_text(row[c], f"timing[{k}].{c}")
-    best = _dict(ck.get("best"), "best", ("generation", "fitness", "genome"))
-    _int(best["generation"], "best.generation", 0, gen - 1)
-    _finite(best["fitness"], "best.fitness")
-    _genome(best["genome"], "best.genome", inputs, outputs, max_hidden)
+    for name in ("best", "best_train"):
+        if name == "best_train" and name not in ck:
+            continue  # validation off, or a run made before it
+        best = _dict(ck.get(name), name, ("generation", "fitness", "genome"))
+        _int(best["generation"], f"{name}.generation", 0, gen - 1)
+        _finite(best["fitness"], f"{name}.fitness")
+        _genome(best["genome"], f"{name}.genome", inputs, outputs, max_hidden)
     if (cfg.get("algorithm") or "ens3") != "ens3":
         return  # NEAT / CMA-ES states: their from_state_dict checks format, version and fields
     state = _dict(ck.get("state"), "state", ("generation", "seed", "inputs", "outputs", "config",

@@ -15,6 +15,14 @@ algorithm: ens3         # ens3 | neat | cmaes (docs/algorithm.md, "Comparing alg
 episodes_from: null     # neat/cmaes only: a run folder whose history.csv gives each generation's
                         # episode seed (the same start poses and noise as that run; compare passes
                         # the ENS3 run of the same seed); null = drawn from seed and generation
+episodes: 1             # episodes per evaluation: each individual is scored on K episodes (start
+                        # poses, robot draws, noise), the same K for the whole generation; 1 = the
+                        # paper (one episode, shared by the generation)
+episodes_aggregate: mean  # how the K episodes make one fitness: mean | min | median
+validation:             # the run's winner (best.json), re-scored on episodes selection never saw
+  episodes: 10          # fixed validation episodes per candidate; 0 = off (best.json = the highest
+                        # training score, the paper's pick); on, best_train.json keeps that one
+  top: 1                # candidates per generation: its best `top` by training fitness
 log:
   rrd: true             # write RUN_DIR/recording.rrd (log=none turns logging off)
   spawn: false          # stream to a Rerun viewer started on this machine

@@ -8,6 +8,12 @@ experiment: obstacle    # obstacle (fitness F1) | light (fitness F2)
 inputs: [proximity]     # network inputs: the 8 proximity readings
 generations: 200        # the paper's obstacle runs
 terminate_on_collision: true  # the episode ends at the first collision
+fitness:
+  variant: f1           # f1 (the paper: M0 + M1 per step) | straight (+ beta * (1 - dM)) | fm
+                        # (Floreano and Mondada: (M0 + M1)(1 - sqrt(dM))(1 - i)); dM = |mean0 -
+                        # mean1| / 2 of the motor signals over `window` steps (docs/fitness.md)
+  beta: 1.0             # straight: weight of the straightness term
+  window: 10            # straight, fm: control steps the turning term averages (0.4 s)
 variation:
   evolve_bias: false    # the paper fixes every bias at zero in this experiment
 schedule:

@@ -371,7 +371,7 @@ class _RecordingPool(PoolEvaluator):
         class Conn:  # passes everything through to the real connection
             def send(self, msg):
                 if msg[0] == "jobs":
-                    sent.append([k for k, _ in msg[2]])
+                    sent.append([k for k, _, _ in msg[1]])
                 real.send(msg)
 
             def __getattr__(self, name):

@@ -37,7 +37,7 @@ def _normalised(run: Path) -> dict[str, str]:
     def text(rel: str) -> str:
         return (run / rel).read_text().replace(run_id, "RUN_ID")
 
-    files = {rel: text(rel) for rel in ["history.csv", "best.json"]}
+    files = {rel: text(rel) for rel in ["history.csv", "best.json", "best_train.json"]}
     for p in sorted((run / "genomes").glob("gen_*.json")):
         files[f"genomes/{p.name}"] = text(f"genomes/{p.name}")
     ck = json.loads((run / "checkpoint.json").read_text())
@@ -128,7 +128,12 @@ def test_rundir_reads_back_the_golden_run(task):
     best = json.loads((golden / "best.json").read_text())
     assert {k: v for k, v in rd.best().to_dict().items() if k != "meta"} == {
         k: v for k, v in best.items() if k != "meta"}
-    assert best["meta"]["fitness"] == max(h.best_fitness for h in hist) == ck["best"]["fitness"]
+    # best.json: the best by validation score; best_train.json: the highest training score
+    assert best["meta"]["fitness"] == max(h.val_fitness for h in hist) == ck["best"]["fitness"]
+    assert best["meta"]["selected_by"] == "validation"
+    train = json.loads((golden / "best_train.json").read_text())
+    assert train["meta"]["fitness"] == max(h.best_fitness for h in hist) == ck["best_train"][
+        "fitness"]
     cfg = rd.load_config()
     assert cfg["task"] == task and cfg["generations"] == GENERATIONS
     assert rd.provenance["run_id"].startswith("run-") and "provenance" not in cfg

@@ -38,11 +38,14 @@ __all__ = [
 class Evaluator(Protocol):
     """What the algorithm loop needs from an evaluator, wherever the rollouts run: `run` gives
     each genome's RolloutResult (with its trace and start pose), `evaluate` the EvalResult the
-    algorithm's tell() takes (task fitness, steps, collision, failure); both in genome order."""
+    algorithm's tell() takes (task fitness, steps, collision, failure); both in genome order.
+    `seed` is one episode seed for all the genomes or a list with one per genome."""
 
-    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]: ...
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]
+            ) -> list[RolloutResult]: ...
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]: ...
+    def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
+                 ) -> list[EvalResult]: ...
 
     def stats(self) -> list[dict]: ...
 

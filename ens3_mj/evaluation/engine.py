@@ -45,7 +45,7 @@ import numpy as np
 from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
-from ..episode import Episode, episode_seed
+from ..episode import Episode, episode_seed, obstacle_reward, step_reward, window_mean
 from ..sensors import (
     LIGHT_BRIGHT,
     LIGHT_DARK,
@@ -74,6 +74,17 @@ BATCH_MIN = 32
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
         int(mujoco.mjtWarning.mjWARN_BADQACC)) == (3, 4, 5)  # the indices step() reads
 _SENSOR_FLAG = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+def per_genome(seed: int | Sequence[int], n: int) -> list[int]:
+    """The episode seed of each of `n` jobs: one seed for all (a generation's common random
+    numbers) or a list with one per job (several episodes per genome, validation)."""
+    if isinstance(seed, int | np.integer):
+        return [int(seed)] * n
+    seeds = [int(s) for s in seed]
+    if len(seeds) != n:
+        raise ValueError(f"{n} genomes but {len(seeds)} episode seeds")
+    return seeds
 
 
 def compile_task_model(spec: TaskSpec) -> tuple[mujoco.MjModel, list[int]]:
@@ -209,6 +220,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         self.noise = noise
         self.capacity = max(1, int(slots))
         self.episode = ep = Episode(spec, self.model, noise=noise, obstacle_geoms=obstacles)
+        self._ofit = ep.obstacle_fitness
         self.sense_light = ep.sense_light
         self.n_in = len(spec.input_labels)
         self.pending: deque[_Job] = deque()
@@ -325,6 +337,8 @@ class Lockstep(SplitOrder, LaggedOrder):
             "_hprox": np.zeros((rows, self._latency + 1, N_SENSORS)),
             "_hlight": np.full((rows, self._latency + 1, N_SENSORS), LIGHT_DARK),
             "_cmd": np.zeros((rows, 2)),  # wheel commands of the last step (motion noise in)
+            # the obstacle fitness variants' motor signals of the last W steps (window_mean)
+            "_ring": np.zeros((rows, self._ofit.window if self._ofit.windowed else 1, 2)),
         }
         arrays["_S"][:, 0] = 1.0
         if old is not None:
@@ -387,11 +401,12 @@ class Lockstep(SplitOrder, LaggedOrder):
     def busy(self) -> bool:
         return bool(self.active or self.pending)
 
-    def run(self, genomes: Sequence[Genome], seed: int, trace: bool = False
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int], trace: bool = False
             ) -> list[RolloutResult]:
-        """Evaluate `genomes` on seed `seed`; results in the order of `genomes`."""
-        for i, g in enumerate(genomes):
-            self.submit(i, g, seed, trace)
+        """Evaluate `genomes` on seed `seed` (one for all, or one per genome); results in the
+        order of `genomes`."""
+        for i, (g, s) in enumerate(zip(genomes, per_genome(seed, len(genomes)), strict=True)):
+            self.submit(i, g, s, trace)
         return self.drain(len(genomes))
 
     def drain(self, n: int) -> list[RolloutResult]:
@@ -451,6 +466,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._t[i] = 0
         self._on[i] = 1
         self._fitness[i] = 0.0
+        self._ring[i] = 0.0
         self._seeds[job.seed] = self._seeds.get(job.seed, 0) + 1
         s.job, s.collided, s.failed, s.start_pose = job, False, False, pose
         s.fail_at = -1
@@ -484,6 +500,18 @@ class Lockstep(SplitOrder, LaggedOrder):
             self._to_loop(act)
             return self._step_lagged_loop(act)
         return self._step_split(act)
+
+    def _obstacle_reward(self, motors: np.ndarray, before: np.ndarray) -> np.ndarray:
+        """This step's obstacle reward of every row (self._t already advanced): F1, or a
+        variant whose turning term reads the rows' motor rings (Episode.sense's numbers);
+        `before`: the proximity readings the step began with."""
+        f = self._ofit
+        if not f.windowed:
+            return step_reward(False, (), motors, self._light)
+        t = self._t
+        self._ring[np.arange(len(t)), (t - 1) % f.window] = motors
+        mean = window_mean(self._ring, np.clip(t, 1, f.window))
+        return obstacle_reward(f, motors, mean, before)
 
     def _network(self, act: list[int]) -> None:
         """One step of every active network: the batch's inputs, then W @ [1, o] per network

@@ -13,7 +13,6 @@ import numpy as np
 from mujoco.batch import SimulationError
 from mujoco.batch import _ids as _batch_ids
 
-from ..episode import step_reward
 from ._cfuncs import _concat
 from .results import RolloutResult, log
 
@@ -345,7 +344,7 @@ class LaggedOrder:
         self._t += self._on  # idle slots stay at t = 0
         self._clock += 1
         ended += self._deadline.pop(self._clock, ())
-        reward = step_reward(False, ep.weights, motors, self._light)
+        reward = self._obstacle_reward(motors, self._prox)  # the casts of p(t - 1), see above
         self._fitness += reward
         return reward
 

@@ -19,10 +19,11 @@ class LocalEvaluator:
     def __init__(self, spec: TaskSpec, noise: bool = True, slots: int = DEFAULT_SLOTS) -> None:
         self.engine = Lockstep(spec, noise=noise, slots=slots)
 
-    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]) -> list[RolloutResult]:
         return _finished(self.engine.run(genomes, seed), seed)
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+    def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
+                 ) -> list[EvalResult]:
         return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:

@@ -15,7 +15,7 @@ from multiprocessing.connection import Connection, wait
 from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..errors import UserError
-from .engine import DEFAULT_SLOTS, Lockstep
+from .engine import DEFAULT_SLOTS, Lockstep, per_genome
 from .results import (
     EvalResult,
     RolloutResult,
@@ -75,9 +75,9 @@ def _serve(conn: Connection, spec_dict: dict, noise: bool, slots: int, die: str 
             msg = conn.recv()
             if msg[0] == "jobs":
                 _die_if_asked(die)
-                _, seed, jobs = msg
+                _, jobs = msg
                 refused = []
-                for key, gd in jobs:
+                for key, gd, seed in jobs:
                     try:
                         engine.submit(key, Genome.from_dict(gd), seed)
                     except UserError:  # beyond the genome limits (built in memory): it fails
@@ -175,9 +175,10 @@ class PoolEvaluator:
         w = self.workers
         return [k for j in range(w) for k in range(j, n, w)]
 
-    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]) -> list[RolloutResult]:
         payload = [g.to_dict() for g in genomes]
         n = len(payload)
+        seeds = per_genome(seed, n)
         results: list[RolloutResult | None] = [None] * n
         if not n:
             return []
@@ -193,7 +194,7 @@ class PoolEvaluator:
             if jobs:
                 w.inflight.update(jobs)
                 try:
-                    w.conn.send(("jobs", seed, [(k, payload[k]) for k in jobs]))
+                    w.conn.send(("jobs", [(k, payload[k], seeds[k]) for k in jobs]))
                 except (OSError, ValueError):
                     pass  # it died: its sentinel fires and the jobs are requeued
 
@@ -244,7 +245,8 @@ class PoolEvaluator:
         w.conn.close()
         self._pool[self._pool.index(w)] = self._spawn()
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+    def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
+                 ) -> list[EvalResult]:
         return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:

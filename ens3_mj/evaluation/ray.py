@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..errors import UserError, clip
-from .engine import DEFAULT_SLOTS, Lockstep
+from .engine import DEFAULT_SLOTS, Lockstep, per_genome
 from .pool import DIE_ENV, _die_if_asked, _maxrss_kb, _pack, _unpack
 from .results import EvalResult, RolloutResult, WorkersDied, _finished, evaluations, log
 
@@ -46,10 +46,11 @@ class RayEvaluator:
         return self._actor_cls.remote(self.spec_dict, self.noise, self.slots,
                                       os.environ.get(DIE_ENV))
 
-    def run(self, genomes: Sequence[Genome], seed: int) -> list[RolloutResult]:
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]) -> list[RolloutResult]:
         ray = self.ray
         payload = [g.to_dict() for g in genomes]
         n = len(payload)
+        seeds = per_genome(seed, n)
         size = max(1, min(self.slots, math.ceil(n / (2 * len(self.actors)))))
         chunks = deque(list(range(a, min(a + size, n))) for a in range(0, n, size))
         results: list[RolloutResult | None] = [None] * n
@@ -59,7 +60,8 @@ class RayEvaluator:
         def feed(a: int) -> None:
             if chunks:
                 chunk = chunks.popleft()
-                ref = self.actors[a].run.remote([payload[k] for k in chunk], seed)
+                ref = self.actors[a].run.remote([payload[k] for k in chunk],
+                                                [seeds[k] for k in chunk])
                 running[ref] = (a, chunk)
 
         def top_up(a: int) -> None:  # two chunks per actor: one runs, one waits
@@ -91,7 +93,8 @@ class RayEvaluator:
             top_up(a)
         return _finished(results, seed)
 
-    def evaluate(self, genomes: Sequence[Genome], seed: int) -> list[EvalResult]:
+    def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
+                 ) -> list[EvalResult]:
         return evaluations(self.run(genomes, seed))
 
     def stats(self) -> list[dict]:
@@ -111,10 +114,10 @@ class _RayWorker:
         self.engine = Lockstep(TaskSpec.from_config(spec_dict), noise=noise, slots=slots)
         self.die = die
 
-    def run(self, genome_dicts: list[dict], seed: int) -> list[tuple]:
+    def run(self, genome_dicts: list[dict], seeds: list[int]) -> list[tuple]:
         _die_if_asked(self.die)
         return [_pack(r) for r in self.engine.run([Genome.from_dict(g) for g in genome_dicts],
-                                                  seed)]
+                                                  seeds)]
 
     def stats(self) -> dict:
         return {"pid": os.getpid(), "maxrss_kb": _maxrss_kb()}

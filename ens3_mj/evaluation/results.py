@@ -64,10 +64,12 @@ class WorkersDied(UserError, RuntimeError):
     """Evaluation workers keep dying (out of memory, killed): one line, exit 2."""
 
 
-def _finished(results: Sequence[RolloutResult | None], seed: int) -> list[RolloutResult]:
+def _finished(results: Sequence[RolloutResult | None], seed: int | Sequence[int]
+              ) -> list[RolloutResult]:
     """The collected results in genome order, with a warning for each failed rollout."""
     out = [r for r in results if r is not None]
-    for r in out:
+    seeds = [seed] * len(out) if isinstance(seed, int) else list(seed)
+    for r, s in zip(out, seeds, strict=False):
         if r.failed:
-            _warn_failed(r, seed)
+            _warn_failed(r, int(s))
     return out

@@ -104,6 +104,7 @@ class SplitOrder:
         _concat(self._ray_views, out=self._rays.reshape(-1))
         one_seed = len(self._seeds) == 1
         lgain = None
+        before = self._prox  # the readings this step began with (reassigned below, not written)
         if one_seed:
             _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
             if gain is not None:
@@ -119,7 +120,8 @@ class SplitOrder:
             k = t % (self._latency + 1)
             self._hprox[rows, k] = self._prox
             self._hlight[rows, k] = self._light
-        reward = step_reward(ep.light_task, ep.weights, motors, self._light)
+        reward = (step_reward(True, ep.weights, motors, self._light) if ep.light_task
+                  else self._obstacle_reward(motors, before))
         self._fitness += reward
         if self._tracing:
             for i in act:

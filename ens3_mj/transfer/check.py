@@ -26,7 +26,14 @@ from ..cli import Key, help_table
 from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
-from ..episode import fitness_weights, step_reward
+from ..episode import (
+    ObstacleFitness,
+    fitness_weights,
+    obstacle_reward,
+    ring_series,
+    step_reward,
+    window_mean,
+)
 from ..errors import UserError
 from ..evaluation import Rollout, network_inputs
 from ..robot import PULSES_PER_M, dimensions
@@ -112,9 +119,15 @@ class GenomeController:
         return int(speeds[0]), int(speeds[1])
 
 
-def step_fitness(spec: TaskSpec, motors: np.ndarray, light: np.ndarray) -> np.ndarray:
-    """Per-step fitness terms from motor signals (T, 2) and light readings (T, 8), as in sim."""
-    return step_reward(spec.experiment == "light", fitness_weights(spec), motors, light)
+def step_fitness(spec: TaskSpec, motors: np.ndarray, light: np.ndarray,
+                 proximity: np.ndarray | None = None) -> np.ndarray:
+    """Per-step fitness terms from motor signals (T, 2), light readings (T, 8) and, for the
+    obstacle variants, the proximity readings (T, 8) of each step, as in sim."""
+    f = ObstacleFitness.of(spec)
+    if spec.experiment == "light" or not f.windowed:
+        return step_reward(spec.experiment == "light", fitness_weights(spec), motors, light)
+    ring, n = ring_series(motors, f.window)
+    return obstacle_reward(f, motors, window_mean(ring, n), proximity)
 
 
 def dead_reckoning(start: tuple[float, float, float], odometry: np.ndarray) -> np.ndarray:
@@ -292,7 +305,9 @@ def robot_summary(spec: TaskSpec, result: LoopResult, controller: GenomeControll
     prox = np.array([r.proximity for r in result.records]).reshape(-1, 8)
     motors = np.array(controller.motors).reshape(-1, 2)
     light = np.array(controller.light).reshape(-1, 8)
-    fitness, saturated = readings_fitness(spec, step_fitness(spec, motors, light), prox)
+    n = len(motors)
+    fitness, saturated = readings_fitness(spec, step_fitness(spec, motors, light, prox[:n]),
+                                          prox)
     return RobotSide(result.steps, fitness, saturated, result.overruns,
                      round(result.max_busy_s, 4))
 

@@ -8,6 +8,11 @@ ray_address: null
 out: run
 algorithm: ens3
 episodes_from: null
+episodes: 1
+episodes_aggregate: mean
+validation:
+  episodes: 10
+  top: 1
 log:
   rrd: false
   spawn: false

@@ -8,6 +8,11 @@ ray_address: null
 out: run
 algorithm: ens3
 episodes_from: null
+episodes: 1
+episodes_aggregate: mean
+validation:
+  episodes: 10
+  top: 1
 log:
   rrd: false
   spawn: false
@@ -98,6 +103,10 @@ experiment: obstacle
 inputs:
 - proximity
 terminate_on_collision: true
+fitness:
+  variant: f1
+  beta: 1.0
+  window: 10
 arena:
   size: 1.0
   wall_height: 0.05
