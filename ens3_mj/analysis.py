@@ -522,7 +522,7 @@ class Transfer:
         return float(np.percentile(r, 10)), float(np.percentile(r, 90))
 
 
-def transfer_starts(genome_file: str | Path, task: str, seeds: Sequence[int],
+def transfer_starts(genome_file: str | Path, task: str | TaskSpec, seeds: Sequence[int],
                     duration: float = 30.0, baud: int = 38400, twin: str = "measured"
                     ) -> Transfer:
     """`transfer check` of one genome on the virtual Khepera from every seed in `seeds` (each

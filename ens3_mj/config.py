@@ -96,6 +96,12 @@ class RobotSpec:
         return float(noise[name] if name in noise else default(f"robot.noise.{name}"))
 
 
+#: The network's input groups: label prefix and size. `constant` is one input neuron that reads
+#: 1.0 (a drive the network can wire to its motors with evolved synapses while the biases stay
+#: zero, as the paper fixes them).
+INPUT_GROUPS = {"proximity": ("ir", 8), "light": ("ls", 8), "constant": ("c", 1)}
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """What defines one experiment: the arena, the robot, the inputs, the fitness."""
@@ -126,8 +132,8 @@ class TaskSpec:
     def input_labels(self) -> list[str]:
         labels: list[str] = []
         for group in self.inputs:
-            prefix = {"proximity": "ir", "light": "ls"}[group]
-            labels += [f"{prefix}{i}" for i in range(8)]
+            prefix, n = INPUT_GROUPS[group]
+            labels += [f"{prefix}{i}" for i in range(n)]
         return labels
 
     @classmethod
@@ -164,10 +170,10 @@ class TaskSpec:
     def validate(self) -> None:
         if self.experiment not in EXPERIMENTS:
             raise UserError(f"experiment {self.experiment!r} unknown; use one of {EXPERIMENTS}")
-        bad = [g for g in self.inputs if g not in ("proximity", "light")]
-        if bad or not self.inputs:
+        bad = [g for g in self.inputs if g not in INPUT_GROUPS]
+        if bad or not self.inputs or "proximity" not in self.inputs:
             raise UserError(f"inputs {list(self.inputs)} invalid; use [proximity] or "
-                            "[proximity, light]")
+                            "[proximity, light], optionally with constant")
         if self.steps < 1:
             raise UserError(f"steps={self.steps} must be at least 1")
         r = self.robot
@@ -401,8 +407,9 @@ def _lamp_motion(key: str, v: Any) -> None:
 
 def _inputs(key: str, v: Any) -> None:
     if (not isinstance(v, list) or not v or len(set(v)) != len(v)
-            or any(g not in ("proximity", "light") for g in v)):
-        _fail_key(key, "must be [proximity] or [proximity, light]", v)
+            or any(g not in INPUT_GROUPS for g in v) or "proximity" not in v):
+        _fail_key(key, "must be [proximity] or [proximity, light], optionally with constant "
+                  "(e.g. [proximity, constant])", v)
 
 
 #: The fitness keys of each experiment: F2's weights (light), F1's variants (obstacle).

@@ -187,6 +187,10 @@ class RunDir:
         """The best genome of the run so far (best.json)."""
         return Genome.load(self.best_file)
 
+    def best_train(self) -> Genome:
+        """The highest training score (best_train.json; runs that validate their winner)."""
+        return Genome.load(self.best_train_file)
+
     def load_config(self) -> dict[str, Any]:
         """config.yaml checked against the schema; its provenance block goes to
         `self.provenance`, never into the config."""

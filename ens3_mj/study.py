@@ -40,8 +40,10 @@ CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
 #: Config keys that say how a run is executed, not what it is: they may differ on reuse.
 EXECUTION_KEYS = {"out", "workers", "evaluator", "ray_address", "log"}
 #: The table's columns: (metric key, heading, digits).
-COLUMNS = [("best_F1", "best F1", 0), ("coverage_short", "coverage {h0}", 2),
+COLUMNS = [("best_F1", "best F1", 0), ("F1_fresh", "F1 fresh starts", 0),
+           ("coverage_short", "coverage {h0}", 2),
            ("coverage_long", "coverage {h1}", 2), ("collisions", "collisions / {n}", 1),
+           ("train_pick_coverage_long", "training pick: coverage {h1}", 2),
            ("bistable_last", "bistable (obstacle best)", 1),
            ("bistable_generations", "gens with bistable", 2),
            ("ring_radius_m", "light ring radius m", 3),
@@ -171,7 +173,7 @@ def plans(grid: dict[str, Any], s: Settings) -> list[Plan]:
                                     "fix the grid or use a version that has the key")
             evo = dict(scale.get(exp) or {})
             over = [f"{k}={_value(v)}" for k, v in {**evo, **sets}.items()]
-            gens = int(evo.get("generations", defaults[task]["generations"]))
+            gens = int({**evo, **sets}.get("generations", defaults[task]["generations"]))
             for seed in range(seeds):
                 out.append(Plan(name, exp, task, seed, [f"seed={seed}", *over],
                                 s.runs / name / run_name(exp, seed), gens))
@@ -228,11 +230,30 @@ def ensure(plan: Plan, s: Settings) -> Path:
 
 # -- measuring ---------------------------------------------------------------------------------
 
-def _last_best(run: Path) -> tuple[int, Genome, TaskSpec, dict[str, Any]]:
+#: 2 (issue 23): the transfer column's simulation side runs the run's own world (1: the
+#: task's default world), the validated winner is measured, with its fresh-start F1
+MEASURE_VERSION = 2
+
+
+def winner(run: Path) -> tuple[int, Genome, Path]:
+    """The controller a run is measured by: its validated winner (best.json, when the run
+    validated: the best by a score selection never saw), else, for runs made without
+    validation, the last generation's best (best.json there is the luckiest episode). Returns
+    its generation, genome and file."""
+    rd = RunDir(run)
+    if rd.best_file.is_file():
+        best = rd.best()
+        if best.meta.get("selected_by") == "validation":
+            return int(best.meta["generation"]), best, rd.best_file
+    g = rd.generations()[-1]
+    return g, rd.genome(g), rd.genome_file(g)
+
+
+def _last_best(run: Path) -> tuple[int, Genome, TaskSpec, dict[str, Any], Path]:
     rd = RunDir(run)
     cfg = rd.load_config()
-    g = rd.generations()[-1]
-    return g, rd.genome(g), TaskSpec.from_config(cfg), cfg
+    g, genome, file = winner(run)
+    return g, genome, TaskSpec.from_config(cfg), cfg, file
 
 
 def _median(xs: list[float]) -> float:
@@ -254,14 +275,22 @@ def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
     from .analysis import drive_through, element_history, exploration, transfer_starts
     from .evaluation import Rollout
 
-    g, genome, spec, cfg = _last_best(run)
+    g, genome, spec, cfg, file = _last_best(run)
     h0, h1 = (int(x) for x in m["horizons"])
     ex = exploration(genome, spec, int(m["starts"]), (h0, h1))
     hist = element_history(run)
     trace = Rollout(spec).run(genome, 1000, trace=True).trace
-    tr = transfer_starts(RunDir(run).genome_file(g), cfg["task"],
-                         range(int(m["transfer_starts"])), float(m["transfer_duration"]))
-    return {"generation_obstacle": g,
+    # the simulation side in the run's own world (its overrides), the robot the measured twin
+    tr = transfer_starts(file, spec, range(int(m["transfer_starts"])),
+                         float(m["transfer_duration"]))
+    pick = {}
+    if RunDir(run).best_train_file.is_file():  # validated: the training pick, measured alike
+        tx = exploration(RunDir(run).best_train(), spec, int(m["starts"]), (h0, h1))
+        pick = {"train_pick_F1_fresh": _median([e.f1 for e in tx]),
+                "train_pick_coverage_long": _median([e.coverage[1] for e in tx]),
+                "train_pick_collisions": int(sum(e.collided for e in tx))}
+    return {"generation_obstacle": g, "winner": file.name,
+            "F1_fresh": _median([e.f1 for e in ex]), **pick,
             "best_F1": float(RunDir(run).columns()["best_task_fitness"][-1]),
             "coverage_short": _median([e.coverage[0] for e in ex]),
             "coverage_long": _median([e.coverage[1] for e in ex]),
@@ -286,7 +315,7 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
     )
     from .evaluation import Rollout
 
-    g, genome, spec, cfg = _last_best(run)
+    g, genome, spec, cfg, file = _last_best(run)
     app = lamp_approach(genome, spec, int(m["light_starts"]), seed=2000)
     dark = without_lamps(dataclasses.replace(spec, steps=int(m["dark_steps"])))
     seeds = [5000 + k for k in range(int(m["dark_starts"]))]
@@ -295,9 +324,9 @@ def measure_light(run: Path, m: dict[str, Any]) -> dict[str, Any]:
               for x in (genome, ablate(genome, "proximity"))]
     back = [backwards_share(r.trace["motors"])
             for r in Rollout(spec).run_starts(genome, [2000, 2001], trace=True)]
-    tr = transfer_starts(RunDir(run).genome_file(g), cfg["task"],
-                         range(int(m["transfer_starts"])), float(m["transfer_duration"]))
-    return {"generation_light": g,
+    tr = transfer_starts(file, spec, range(int(m["transfer_starts"])),
+                         float(m["transfer_duration"]))
+    return {"generation_light": g, "winner_light": file.name,
             "best_F2": float(RunDir(run).columns()["best_task_fitness"][-1]),
             "ring_radius_m": _median([a.mean_distance_second_half for a in app]),
             "reach_fraction": sum(a.reached for a in app) / len(app),
@@ -313,11 +342,12 @@ def cached_metrics(run: Path, experiment: str, m: dict[str, Any],
     """The run's claim metrics from `file` in the run folder when they were measured with the
     settings `m` on the run's last generation; None when they must be measured (again)."""
     f = run / file
-    last = RunDir(run).generations()[-1]
+    last = winner(run)[0]
     if f.is_file():
         try:
             old = json.loads(f.read_text())
-            if old.get("measure") == m and old["metrics"][f"generation_{experiment}"] == last:
+            if (old.get("measure") == m and old.get("version", 1) == MEASURE_VERSION
+                    and old["metrics"][f"generation_{experiment}"] == last):
                 return old["metrics"]
         except (json.JSONDecodeError, KeyError, TypeError):
             pass  # measured again
@@ -334,7 +364,8 @@ def measured(run: Path, experiment: str, m: dict[str, Any],
     t0 = time.perf_counter()
     metrics = (measure_obstacle if experiment == "obstacle" else measure_light)(run, m)
     metrics[f"measure_s_{experiment}"] = round(time.perf_counter() - t0, 1)
-    atomic_write_text(run / file, json.dumps({"measure": m, "metrics": metrics}, indent=1))
+    atomic_write_text(run / file, json.dumps({"measure": m, "version": MEASURE_VERSION,
+                                              "metrics": metrics}, indent=1))
     return metrics
 
 
@@ -353,7 +384,8 @@ def references(cell: str, plan: Plan, m: dict[str, Any], s: Settings) -> dict[st
     spec = TaskSpec.from_config(_config_of(plan))
     out = {}
     for name in REFERENCE_NAMES:
-        ex = exploration(reference(name), spec, int(m["starts"]), tuple(m["horizons"]))
+        ref = reference(name).with_inputs(spec.input_labels)  # e.g. the constant input, unwired
+        ex = exploration(ref, spec, int(m["starts"]), tuple(m["horizons"]))
         out[name] = {"F1": _median([e.f1 for e in ex]),
                      "coverage_short": _median([e.coverage[0] for e in ex]),
                      "coverage_long": _median([e.coverage[1] for e in ex]),
@@ -411,8 +443,11 @@ def write_report(s: Settings, scale_name: str, scale: dict[str, Any], m: dict[st
              f"**Scale: {scale_name}**: " + "; ".join(
                  f"{e} {v.get('generations')} generations x population {v.get('population')} x "
                  f"{v.get('steps')} steps" for e, v in scale.items() if e in EXPERIMENTS) + ".",
-             f"Measured on each run's last best: coverage of the free 5 cm cells at {h0} and "
-             f"{h1} steps and collisions from {m['starts']} fresh starts (one episode of {h1} "
+             f"Measured on each run's winner (best.json where the run validated it on fixed "
+             "episodes, else the last generation's best; the training pick, best_train.json, "
+             "measured alike where it exists): F1 from the fresh starts, coverage of the free "
+             f"5 cm cells at {h0} and {h1} steps and collisions from {m['starts']} fresh "
+             f"starts (one episode of {h1} "
              "steps that runs on after a contact); bistable = positive loops with gain > 1 "
              "(analysis.bistable_elements) in the best of the last generation and the share of "
              f"generations whose best holds one; light ring radius = median over "

@@ -212,3 +212,25 @@ def test_validate_catches_in_memory_mistakes():
         g.validate()
     with pytest.raises(UserError, match="at least one output"):
         Genome.initial(["a"], [])
+
+
+def test_with_inputs_keeps_the_network_and_adds_unwired_inputs():
+    import numpy as np
+
+    from ens3_mj.ens3.network import Network
+
+    labels = [f"ir{i}" for i in range(8)]
+    g = Genome.initial(labels, ["motor_left", "motor_right"])
+    h = g.next_id
+    g.next_id += 1
+    g.hidden.append(h)
+    g.bias[h] = 0.3
+    g.synapses.update({(0, h): 2.0, (h, 8): -1.5, (9, 9): 1.2, (7, 9): 0.5})
+    w = g.with_inputs([*labels, "c0"])
+    w.validate()
+    assert w.inputs[-1] == "c0" and w.n_synapses == g.n_synapses and w.hidden == [h + 1]
+    a, b = Network(g), Network(w)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.uniform(0, 1, 8)
+        assert np.array_equal(a.step(x), b.step(np.append(x, 1.0)))  # c0 unwired

@@ -94,3 +94,23 @@ def test_windowed_turning_term_is_not_gamed_by_a_flipping_wheel():
     assert flip1 > 2.5 * one1  # per step: gamed
     flip10, one10 = scores[10]
     assert flip10 < 1.1 * one10  # windowed: no better than the one-wheel pivot
+
+
+def test_constant_input_is_one_neuron_at_1_in_every_path():
+    """inputs=[proximity, constant]: a ninth input that reads 1.0, so a synapse from it is a
+    drive (biases stay zero); the evaluator equals the composer task with it."""
+    over = ["steps=200", "inputs=[proximity,constant]"]
+    spec = load_spec("obstacle", over)
+    assert spec.input_labels[-1] == "c0" and len(spec.input_labels) == 9
+    g = Genome.initial(spec.input_labels, OUTPUTS)
+    c, left, right = 8, 9, 10
+    g.synapses.update({(c, left): 0.8, (c, right): 0.8, (0, right): -2.0, (7, left): -2.0})
+    res = Rollout(spec).run(g, 4, trace=True)
+    assert (res.trace["motors"][0] > 0.4).all()  # the drive, against the IR floors' -2 x 0.06
+    g0 = g.copy()
+    del g0.synapses[(c, left)], g0.synapses[(c, right)]
+    assert (Rollout(spec).run(g0, 4, trace=True).trace["motors"][0] < 0).all()
+    ref = composer_episode("obstacle", over, g, 4)
+    assert np.array_equal(res.trace["reward"], ref["reward"])
+    pop = [g, *population(spec, 2)]
+    assert LocalEvaluator(spec).evaluate(pop, 4)[0].fitness == ref["fitness"]

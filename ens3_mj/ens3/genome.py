@@ -68,6 +68,24 @@ class Genome:
             next_id=n_in + n_out,
         )
 
+    def with_inputs(self, inputs: list[str]) -> Genome:
+        """The same network on another input list that holds all of this genome's inputs (by
+        label): the new inputs are unconnected, every other neuron keeps its role (ids are
+        renumbered as the format requires: inputs, outputs, then hidden)."""
+        missing = [lab for lab in self.inputs if lab not in inputs]
+        if missing:
+            raise ValueError(f"the inputs {inputs} lack {missing[0]!r}")
+        n_old, n_new = len(self.inputs), len(inputs)
+        shift = n_new - n_old
+
+        def new_id(i: int) -> int:
+            return inputs.index(self.inputs[i]) if i < n_old else i + shift
+
+        return Genome(list(inputs), list(self.outputs), [new_id(h) for h in self.hidden],
+                      {new_id(i): b for i, b in self.bias.items()},
+                      {(new_id(s), new_id(t)): w for (s, t), w in self.synapses.items()},
+                      self.next_id + shift, copy.deepcopy(self.meta) if self.meta else {})
+
     def copy(self) -> Genome:
         """Deep copy (cheap: the containers hold immutable scalars; meta is deep-copied)."""
         return Genome(

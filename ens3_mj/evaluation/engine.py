@@ -106,10 +106,13 @@ def compile_model(spec: TaskSpec) -> mujoco.MjModel:
     return compile_task_model(spec)[0]
 
 
+_ONE = np.ones(1)  # the `constant` input group
+
+
 def network_inputs(spec: TaskSpec, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
     """The network's input vector: the task's sensor groups, scaled, in config order."""
     parts = [scale_proximity(proximity) if g == "proximity" else scale_light(light)
-             for g in spec.inputs]
+             if g == "light" else _ONE for g in spec.inputs]
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
@@ -522,9 +525,13 @@ class Lockstep(SplitOrder, LaggedOrder):
         for group in self.spec.inputs:
             if group == "proximity":
                 np.divide(prox, PROX_MAX, out=S[:, col:col + N_SENSORS])
-            else:
+            elif group == "light":
                 x = (LIGHT_DARK - light) / (LIGHT_DARK - LIGHT_BRIGHT)
                 np.clip(x, 0.0, 1.0, out=S[:, col:col + N_SENSORS])
+            else:  # constant: one input at 1.0
+                S[:, col] = 1.0
+                col += 1
+                continue
             col += N_SENSORS
         nets = self._nets
         if nets is None:
