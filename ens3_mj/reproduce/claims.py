@@ -34,7 +34,7 @@ from ..config import TaskSpec, load_spec
 from ..ens3.genome import Genome
 from ..evaluation import Rollout
 from ..rundir import RunDir
-from .runs import Settings, gen_genome, light_best, run_steps
+from .runs import Settings, final_genome, gen_genome, light_best, run_steps, validated
 
 
 def spec_steps(task: str, steps: int) -> TaskSpec:
@@ -89,8 +89,11 @@ def claim_1(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
         curves[name] = _curve(ex, spec.arena, grid)
     for run in runs["obstacle"]:
         h = RunDir(run).columns()
-        for label, want in (("gen35", 35), ("last", 10**9)):
-            g, genome = gen_genome(run, want)
+        picks = [("gen35", gen_genome(run, 35)), ("last", gen_genome(run, 10**9))]
+        won = validated(run)
+        if won is not None:  # the run validated its winner: measured beside the two bests
+            picks.append(("winner", won))
+        for label, (g, genome) in picks:
             ex = exploration(genome, spec, n, horizons)
             row = _explore_row(f"{run.name} gen {g}", ex,
                                {"best_F1": float(h["best_task_fitness"][g]),
@@ -160,7 +163,7 @@ def claim_3(runs_: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     spec = spec_steps("obstacle_test", s.steps("obstacle"))
     rows = []
     for run in runs:
-        _, genome = gen_genome(run, 10**9)
+        _, genome = final_genome(run)
         res = evaluate_starts(genome, spec, s.starts(5))
         rows.append({"run": run.name, "mean_F1": float(np.mean([r.fitness for r in res])),
                      "collisions": sum(r.collided for r in res), "starts": len(res)})
@@ -289,7 +292,7 @@ def claim_7(runs: dict[str, list[Path]], s: Settings) -> dict[str, Any]:
     twin = "default"
     for task in ("light", "obstacle"):
         for run in runs[task]:
-            g, _ = light_best(run, s) if task == "light" else gen_genome(run, 10**9)
+            g, _ = light_best(run, s) if task == "light" else final_genome(run)
             t = transfer_starts(RunDir(run).genome_file(g), task, range(7, 7 + n), duration)
             twin = t.twin
             lo, hi = t.spread

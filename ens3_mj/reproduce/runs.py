@@ -84,5 +84,23 @@ def run_steps(run: Path) -> int:
 
 
 
+def validated(run: Path) -> tuple[int, Genome] | None:
+    """The run's validated winner (best.json of a run that validated it on fixed episodes),
+    or None for a run made without validation (its best.json is the luckiest episode)."""
+    rd = RunDir(run)
+    if not rd.best_file.is_file():
+        return None
+    best = rd.best()
+    if best.meta.get("selected_by") != "validation":
+        return None
+    return int(best.meta["generation"]), best
+
+
+def final_genome(run: Path) -> tuple[int, Genome]:
+    """The controller a claim about the run's outcome is measured on: the validated winner,
+    else the last generation's best."""
+    return validated(run) or gen_genome(run, 10**9)
+
+
 def light_best(run: Path, s: Settings) -> tuple[int, Genome]:
-    return gen_genome(run, s.scale["light"]["generations"] - 1)
+    return validated(run) or gen_genome(run, s.scale["light"]["generations"] - 1)
