@@ -609,13 +609,24 @@ class Lockstep(SplitOrder, LaggedOrder):
         return self._hprox[rows, k], self._hlight[rows, k]
 
     def _prox_mixed(self, act: list[int], t: np.ndarray | None = None) -> np.ndarray:
+        """The readings of a batch that runs several seeds (K episodes per evaluation, a
+        validation set): one call per seed on its rows (readings are elementwise per row, so
+        a subset gives the same bits); idle rows read 0 (never used)."""
         readings = self.episode.ir.readings
-        out = readings(self._rays)
-        tl = (self._t if t is None else t).tolist()
+        out = np.zeros((len(self.slots), N_SENSORS))
+        t = self._t if t is None else t
+        slots = self.slots
+        groups: dict[int, list[int]] = {}
         for i in act:
-            _, gain, offset, _ = self._tables[self.slots[i].job.seed]
-            if gain is not None:
-                out[i] = readings(self._rays[i:i + 1], gain[tl[i]][None], offset[tl[i]][None])[0]
+            groups.setdefault(slots[i].job.seed, []).append(i)
+        for seed, rows in groups.items():
+            _, gain, offset, _ = self._tables[seed]
+            r = np.array(rows)
+            if gain is None:
+                out[r] = readings(self._rays[r])
+            else:
+                tt = t[r]
+                out[r] = readings(self._rays[r], gain[tt], offset[tt])
         return out
 
     def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float,
