@@ -283,6 +283,28 @@ def starts_rates(spec: TaskSpec, model: mujoco.MjModel, genome: Genome, seeds: l
     return steps / (t1 - t0), steps / (t2 - t1), same
 
 
+def protocol_cost(local: LocalEvaluator, pop: list[Genome], seed: int, fitness: list[float]
+                  ) -> tuple[float, float, int]:
+    """What the evaluation protocol (docs/fitness.md) costs on this population, in CPU time
+    relative to one generation of one episode: K = 3 episodes per evaluation, and the
+    validation of the generation's best on the 10 fixed episodes (a fresh, uncached pick)."""
+    from .evaluation.protocol import Episodes, Validator
+
+    clock = time.process_time
+    t0 = clock()
+    local.evaluate(pop, seed)
+    one = clock() - t0
+    t0 = clock()
+    Episodes(local, 3).evaluate(pop, seed)
+    k3 = clock() - t0
+    v = Validator(Episodes(local), 10, 1)
+    t0 = clock()
+    pick = v.pick(pop, fitness)
+    val = clock() - t0
+    steps = sum(r.steps for r in local.evaluate([pop[pick.index]] * 10, v.seeds))
+    return k3 / one, val / one, steps
+
+
 def _burn(n: int) -> float:
     t0 = time.perf_counter()
     x = 0
@@ -383,6 +405,7 @@ def main(argv: list[str]) -> int:
         rates["starts1"].append(s1)
         rates["startsB"].append(sb)
         identical &= same
+    protocol = protocol_cost(local, pop, seed, [r.fitness for r in res1])
     med = {k: statistics.median(v) if v else float("nan") for k, v in rates.items()}
     if pool is None:
         med["evalN"], med["limitN"] = med["eval1_wall"], med["limit1_wall"]
@@ -434,6 +457,11 @@ def main(argv: list[str]) -> int:
           f"{med['eval1_wall']:.0f} control steps/s")
     vs_composer = med["eval1"] / med["composer"]
     print(f"evaluator/composer: {vs_composer:.1f}x (target >= 5x)")
+    k3, val, val_steps = protocol
+    print(f"protocol (CPU time, 1 worker, this population): episodes=3 costs {k3:.2f}x a "
+          f"generation of 1 episode; validating the generation's best on 10 fixed episodes "
+          f"{val:.2f} of a generation ({val_steps} control steps; a pick validated before is "
+          "cached and costs nothing)")
     print(f"peak memory: this process {mem_local:.0f} MiB; per worker "
           + (", ".join(f"{m:.0f}" for m in mem_workers) or "-") + " MiB")
     total = PAPER["generations"] * PAPER["population"] * PAPER["steps"]
