@@ -338,7 +338,7 @@ def parse_keys(argv: Sequence[str], keys: Sequence[Key], *, hint: str = "see --h
                positional: int = 0, extra: bool = False) -> Args:
     """Parse `key=value` words against `keys`: an unknown key (unless `extra`), a word without
     `=` (beyond `positional` of them) or a bad value is one UserError. A key given twice keeps
-    its last value, as Hydra does."""
+    it twice is refused (which of two values was meant cannot be known)."""
     by_name = {k.name: k for k in keys}
     values = {k.name: copy.copy(k.default) for k in keys}  # a list default is not shared
     given: set[str] = set()
@@ -356,6 +356,8 @@ def parse_keys(argv: Sequence[str], keys: Sequence[Key], *, hint: str = "see --h
                 rest.append(a)
                 continue
             raise UserError(f"unknown key {name!r}; use {', '.join(by_name)}")
+        if name in given:
+            raise UserError(f"{name} is given twice; give it once")
         values[name] = by_name[name].parse(value)
         given.add(name)
     return Args(values, frozenset(given), words, rest)

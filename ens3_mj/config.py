@@ -32,6 +32,60 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+_KEY = None  # compiled on first use (re)
+
+
+def _top_level_comma(value: str) -> bool:
+    """Whether `value` holds a comma outside brackets, braces and quotes (Hydra's sweep)."""
+    depth, quote = 0, ""
+    for ch in value:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            return True
+    return False
+
+
+def check_overrides(overrides: list[str]) -> None:
+    """Every `key=value` word before Hydra reads it: a dotted key (at most 200 characters),
+    given once, no `hydra.*` key (they do nothing here), a literal value (no `${...}`
+    interpolation) and one value (no sweep). One UserError naming the word otherwise."""
+    import re
+
+    global _KEY
+    if _KEY is None:
+        _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+    seen: dict[str, str] = {}
+    for word in overrides:
+        key, sep, value = str(word).partition("=")
+        shown = word if len(word) <= 60 else word[:57] + "..."
+        if not sep:
+            raise UserError(f"argument {shown!r} is not key=value (see --help for the keys)")
+        if len(key) > 200 or not _KEY.fullmatch(key):
+            raise UserError(f"{shown!r}: {key[:40]!r} is not a config key (keys are dotted "
+                            "names like robot.max_speed; see --help)")
+        if key == "hydra" or key.startswith("hydra."):
+            raise UserError(f"{key} does nothing in ens3-mj (a run's folder is out=DIR, its "
+                            "log is log.*); remove it")
+        if key in seen:
+            raise UserError(f"{key} is given twice ({key}={seen[key][:30]} and "
+                            f"{key}={value[:30]}); give it once")
+        seen[key] = value
+        if "${" in value:
+            raise UserError(f"{shown}: values are literal (interpolations ${{...}} are not "
+                            "resolved); write the value itself")
+        if _top_level_comma(value):
+            raise UserError(f"{shown} gives several values; a run takes one (a list is "
+                            f"{key}=[a,b]); for several seeds run one command per seed, or "
+                            "python -m ens3_mj.study / ens3_mj.reproduce")
+
+
 def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
     """Compose `tasks/<task>.yaml` with Hydra overrides like `seed=3 fitness.alpha=0.5`."""
     from hydra import compose as hydra_compose
@@ -43,6 +97,7 @@ def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
     tasks = known_tasks()
     if task not in tasks:
         raise UserError(f"unknown task {task!r}; known tasks: {', '.join(tasks)}")
+    check_overrides(list(overrides or []))
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(tasks_dir()), version_base=None):
@@ -597,8 +652,32 @@ def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
         if missing:
             raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
     check_fitness_keys(cfg["experiment"], cfg.get("fitness"))
+    check_world(cfg["experiment"], cfg["inputs"], cfg["arena"])
     _check_start_room(cfg["arena"])
     return cfg
+
+
+def check_world(experiment: str, inputs: list[str], arena: dict[str, Any]) -> None:
+    """A world that makes sense for its experiment: a lamp for light seeking and for light
+    inputs, every lamp and obstacle centre inside the walls (a moving lamp's whole circle)."""
+    lay = ArenaLayout.from_config(arena)
+    half = lay.half
+    if experiment == "light" and not lay.lamps:
+        raise UserError("a light experiment needs a lamp; add arena.lamps=[{pos: [0, 0]}] or "
+                        "use task=obstacle")
+    if "light" in inputs and not lay.lamps:
+        raise UserError("inputs include light but the arena has no lamp (every light sensor "
+                        "would read the dark); add a lamp or use inputs=[proximity]")
+    for i, ob in enumerate(lay.obstacles):
+        if not (abs(ob.pos[0]) < half and abs(ob.pos[1]) < half):
+            raise UserError(f"arena.obstacles[{i}] at {list(ob.pos)} lies outside the walls "
+                            f"(|x|, |y| < {half:g} m); move it inside")
+    for i, lamp in enumerate(lay.lamps):
+        reach = lay.lamp_motion.radius if (lay.lamp_motion and i == 0) else 0.0
+        if not (abs(lamp.pos[0]) + reach < half and abs(lamp.pos[1]) + reach < half):
+            raise UserError(f"arena.lamps[{i}] at {list(lamp.pos)}"
+                            + (f" (circling at {reach:g} m)" if reach else "")
+                            + f" lies outside the walls (|x|, |y| < {half:g} m); move it inside")
 
 
 def _check_start_room(arena: dict[str, Any]) -> None:

@@ -348,7 +348,14 @@ class Episode:
         """Apply the two motor signals (in [-1, 1]) for the coming control period. A NaN or
         infinite signal is refused (ValueError) before it reaches MuJoCo's controls: the
         lockstep evaluator scores such a rollout as failed, and so must every caller."""
-        m = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            a = np.empty(0)
+        if a.shape != (2,):
+            raise ValueError(f"the action must be 2 motor signals [left, right] in [-1, 1], "
+                             f"got {np.asarray(action, dtype=object).tolist()!r:.60}")
+        m = np.clip(a, -1.0, 1.0)
         if not (math.isfinite(m[0]) and math.isfinite(m[1])):
             raise ValueError(f"non-finite motor signals {m.tolist()}: the controller's outputs "
                              "must be finite numbers")

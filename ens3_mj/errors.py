@@ -8,6 +8,47 @@ from contextlib import AbstractContextManager, nullcontext
 from typing import Any, NoReturn
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C would be: every long command stops the same way
+    (its last checkpoint intact, one line saying how to resume), then exits 128 + signal."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def name(self) -> str:
+        import signal
+
+        return signal.Signals(self.signum).name
+
+
+def stop_signals() -> AbstractContextManager[Any]:
+    """SIGTERM and SIGHUP raise Terminated in the main thread while the block runs (the
+    handlers that were there come back after it)."""
+    import contextlib
+    import signal
+    import threading
+
+    @contextlib.contextmanager
+    def guard():
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def raise_(signum, _frame):
+            raise Terminated(signum)
+
+        old = {s: signal.signal(s, raise_) for s in (signal.SIGTERM, signal.SIGHUP)}
+        try:
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    return guard()
+
+
 class UserError(Exception):
     """A mistake the user can fix (bad config, bad file, bad argument).
 
@@ -35,6 +76,9 @@ def describe_error(exc: BaseException) -> tuple[int, str | None] | None:
     exception that is a bug (it keeps its traceback)."""
     if isinstance(exc, UserError):
         return 2, f"error: {exc}"
+    if isinstance(exc, Terminated):
+        return 128 + exc.signum, (f"stopped by {exc.name}; what was finished is kept (run "
+                                  "folders, checkpoints): the same command continues")
     if isinstance(exc, KeyboardInterrupt):
         return 130, "interrupted"
     if isinstance(exc, BrokenPipeError):  # the reader went away (`| head`): stop quietly
@@ -73,5 +117,6 @@ def run_guarded(main: Callable[[list[str]], int | None], argv: list[str], *,
 
 
 def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = None) -> NoReturn:
-    """Run a command-line entry point, turning UserError into a one-line message and exit 2."""
-    sys.exit(run_guarded(main, sys.argv[1:] if argv is None else argv))
+    """Run a command-line entry point, turning UserError into a one-line message and exit 2;
+    SIGTERM and SIGHUP stop it as Ctrl-C does (exit 143 / 129)."""
+    sys.exit(run_guarded(main, sys.argv[1:] if argv is None else argv, guard=stop_signals))

@@ -34,9 +34,9 @@ from . import runinfo
 from .algorithms import Algorithm, check_algorithm, create_algorithm, restore_algorithm
 from .cli import emit, wants_help
 from .cli import print_help as cli_help
-from .config import TaskSpec, compose, to_dict, validate_config
+from .config import TaskSpec, check_overrides, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3Config, GenerationResult, ens3_config  # noqa: F401 - re-exported
-from .errors import UserError, run_cli
+from .errors import Terminated, UserError, run_cli
 from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for older imports
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
@@ -59,11 +59,17 @@ def parse_args(argv: list[str]) -> tuple[str | None, str | None, list[str], bool
         if wants_help([a]):
             help_ = True
         elif a.startswith("task="):
+            if task is not None:
+                raise UserError(f"task is given twice (task={task} and {a}); give it once")
             task = a.split("=", 1)[1]
         elif a.startswith("resume="):
+            if resume is not None:
+                raise UserError(f"resume is given twice (resume={resume} and {a}); give it "
+                                "once")
             resume = a.split("=", 1)[1]
-        elif a == "log=none":
-            rest += ["log.rrd=false", "log.spawn=false", "log.connect=null"]
+        elif a == "log=none":  # all three off, unless a key below is given as well
+            rest += [k for k in ("log.rrd=false", "log.spawn=false", "log.connect=null")
+                     if not any(b.startswith(k.split("=")[0] + "=") for b in argv)]
         elif a.startswith("-"):
             raise UserError(f"unknown option {a!r}; overrides are key=value (see --help)")
         else:
@@ -141,6 +147,7 @@ def _main(task: str | None, resume: str | None, overrides: list[str], argv: list
         if task is not None and task != cfg["task"]:
             raise UserError(f"{resume} is a task={cfg['task']} run, not task={task}")
         if overrides:
+            check_overrides(overrides)
             merged = OmegaConf.merge(OmegaConf.create(cfg), OmegaConf.from_dotlist(overrides))
             cfg = to_dict(merged)
         ck = run.load_checkpoint()
@@ -300,16 +307,18 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
             per_gen = (time.perf_counter() - t_start) / done_here
             emit(runinfo.progress_line(row, generations, len(genomes) / wall,
                                        per_gen * (generations - algo.generation)))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        how = f"stopped by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
+        code = 128 + exc.signum if isinstance(exc, Terminated) else 130
         if run.checkpoint.exists():
-            print(f"\ninterrupted: checkpointed after generation {algo.generation - 1} (as in "
+            print(f"\n{how}: checkpointed after generation {algo.generation - 1} (as in "
                   "history.csv); continue with "
                   f"{runinfo.tool('python')} -m ens3_mj.evolve resume={run.path}",
                   file=sys.stderr)
         else:
-            print("\ninterrupted before generation 0 finished: nothing was checkpointed, so "
+            print(f"\n{how} before generation 0 finished: nothing was checkpointed, so "
                   "there is nothing to resume; start the run again", file=sys.stderr)
-        return 130
+        return code
     finally:
         if replays is not None:
             replays.close()

@@ -44,10 +44,29 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"the non-JSON number {name}")
 
 
+#: The longest whole number an ens3-mj file holds: a 128-bit generator state has 39 digits.
+MAX_INT_DIGITS = 40
+
+
+def _int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise ValueError(f"a {len(text.lstrip('-'))}-digit whole number (at most "
+                         f"{MAX_INT_DIGITS} digits belong in an ens3-mj file)")
+    return int(text)
+
+
+def _float(text: str) -> float:
+    x = float(text)
+    if x != x or x in (float("inf"), float("-inf")):
+        raise ValueError(f"the number {text[:30]} beyond the range of a float")
+    return x
+
+
 def loads_json(text: str, what: str) -> Any:
     """Strict JSON: NaN, Infinity and nesting beyond Python's recursion limit are refused."""
     try:
-        return json.loads(text, parse_constant=_no_constant)
+        return json.loads(text, parse_constant=_no_constant, parse_int=_int,
+                          parse_float=_float)
     except json.JSONDecodeError as exc:
         raise UserError(f"{what}: not valid JSON ({exc.msg} at line {exc.lineno} column "
                         f"{exc.colno}), the file is corrupt; restore or regenerate it") from None
@@ -61,3 +80,43 @@ def loads_json(text: str, what: str) -> Any:
 
 def load_json_file(path: str | os.PathLike[str], what: str) -> Any:
     return loads_json(read_text_capped(path, what), f"{what} {path}")
+
+
+def loads_yaml(text: str, what: str) -> Any:
+    """YAML as ens3-mj writes it, safely: plain data only (OmegaConf's safe loader, as the
+    config was written: no `!!python` tags, duplicate keys refused), no anchors or aliases
+    (an alias bomb would expand without bound; no file of ours uses them), and no `${...}`
+    interpolation in any string (values are literal)."""
+    import yaml
+    from omegaconf._utils import get_yaml_loader  # SafeLoader + YAML 1.2 floats (1e-3)
+
+    class _Loader(get_yaml_loader()):  # type: ignore[misc]
+        def compose_node(self, parent, index):  # type: ignore[override]
+            if self.check_event(yaml.AliasEvent) or getattr(self.peek_event(), "anchor", None):
+                mark = self.peek_event().start_mark
+                raise UserError(f"{what}: line {mark.line + 1} uses a YAML anchor or alias "
+                                "(&name / *name), which ens3-mj files never hold; write the "
+                                "values out")
+            return super().compose_node(parent, index)
+
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise UserError(f"{what} is not valid YAML ({' '.join(str(exc).split())[:200]})"
+                        ) from None
+    except RecursionError:
+        raise UserError(f"{what} is nested too deeply for an ens3-mj file") from None
+
+    def walk(v: Any, path: str) -> None:
+        if isinstance(v, str) and "${" in v:
+            raise UserError(f"{what}: {path or 'a value'}={v[:40]!r} is an interpolation; "
+                            "values are literal, write the value itself")
+        if isinstance(v, dict):
+            for k, x in v.items():
+                walk(x, f"{path}.{k}" if path else str(k))
+        elif isinstance(v, list):
+            for i, x in enumerate(v):
+                walk(x, f"{path}[{i}]")
+
+    walk(data, "")
+    return data

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 from .config import to_dict, validate_config
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError
-from .files import load_json_file, read_text_capped
+from .files import load_json_file, loads_yaml, read_text_capped
 
 if TYPE_CHECKING:
     import numpy as np
@@ -198,10 +198,11 @@ class RunDir:
         if not f.is_file():
             raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
         text = read_text_capped(f, "config")
+        data = loads_yaml(text, str(f))  # plain data: no tags, aliases or interpolations
         from omegaconf import OmegaConf
 
         try:
-            cfg = to_dict(OmegaConf.create(text))
+            cfg = to_dict(OmegaConf.create(data)) if isinstance(data, dict) else data
         except RecursionError:
             raise UserError(f"{f} is nested too deeply to be a config; restore it") from None
         except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
@@ -214,9 +215,7 @@ class RunDir:
     def saved_config(self) -> Any:
         """config.yaml as YAML, unchecked and with its provenance block: for comparing a
         folder's config with the one a command would run."""
-        import yaml
-
-        return yaml.safe_load(self.config_file.read_text())
+        return loads_yaml(read_text_capped(self.config_file, "config"), str(self.config_file))
 
     def load_checkpoint(self) -> dict[str, Any]:
         """checkpoint.json, its format, version and main keys checked (for a resume)."""

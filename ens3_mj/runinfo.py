@@ -130,7 +130,8 @@ def cores() -> int:
 def headline(cfg: dict[str, Any], out: Path, overrides: list[str], resumed_at: int | None,
              workers: int) -> str:
     """The first line of a run: the folder and the config it runs."""
-    parts = [f"{k}={cfg[k]}" for k in HEADLINE_KEYS if k in cfg]
+    parts = [f"{k}={cfg[k]}" for k in HEADLINE_KEYS
+             if k in cfg and not (k == "episodes" and cfg[k] == 1)]  # K shown when not 1
     if cfg.get("workers") == 0:
         parts[-1] = f"workers=0 ({workers} cores)"
     over = " ".join(overrides) if overrides else "none"

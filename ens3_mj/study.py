@@ -26,12 +26,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
 from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
+from .files import loads_yaml, read_text_capped
 from .paths import tasks_dir
 from .rundir import RunDir, run_name
 
@@ -84,10 +84,7 @@ class Plan:
 def load_grid(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise UserError(f"grid file {path} not found; give grid=FILE (see tasks/_study.yaml)")
-    try:
-        grid = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise UserError(f"{path} is not valid YAML ({' '.join(str(exc).split())})") from None
+    grid = loads_yaml(read_text_capped(path, "grid"), str(path))
     if not isinstance(grid, dict) or not isinstance(grid.get("cells"), dict) or not grid["cells"]:
         raise UserError(f"{path} needs a 'cells' mapping of name: overrides (see "
                         "tasks/_study.yaml)")

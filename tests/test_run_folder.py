@@ -27,7 +27,8 @@ from ens3_mj.rundir import RunDir
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["task=light", "population=4", "steps=30", "workers=1", "log=none"]
 PROGRESS = re.compile(r"^gen +(\d+) \( *(\d+)/(\d+)\)  best -?\d+\.\d  mean -?\d+\.\d  pop \d+  "
-                      r"net best \d+ hidden / \d+ synapses  eval/s \d+\.\d  ETA \S+$")
+                      r"net best \d+ hidden / \d+ synapses  (?:val -?\d+\.\d  )?eval/s \d+\.\d  "
+                      r"ETA \S+$")
 
 
 def _evolve(*args: str, **kw) -> subprocess.CompletedProcess:
@@ -87,8 +88,11 @@ def test_run_prints_its_config_first_then_progress_and_a_summary_with_next_comma
                                                                 ("1", "2", "2")], progress
     text = "\n".join(lines)
     best = json.loads(Path("runs/light-seed0/checkpoint.json").read_text())["best"]
-    assert (f"best fitness {best['fitness']:.1f} from generation {best['generation']} "
-            in text)
+    # the winner: validated on the fixed episodes (the default), its training score beside it
+    assert (f"winner runs/light-seed0/best.json: validation score {best['fitness']:.1f} (mean "
+            f"of 10 fixed episodes; training score {best['training_fitness']:.1f}) from "
+            f"generation {best['generation']}" in text), text
+    assert all(" val " in ln for ln in progress)
     assert "run folder runs/light-seed0: " in text and "summary.png" in text
     rec = next(ln for ln in lines if "open the recording:" in ln)
     assert rec.split()[-1] == "runs/light-seed0/recording.rrd"

@@ -29,6 +29,7 @@ MAX_HIDDEN = 1000
 MAX_SYNAPSES = 2**20
 MAX_UNITS = 256  # inputs or outputs
 
+MAX_NEXT_ID = 10**9  # ids are counted up from 0: a file beyond this is not one a run wrote
 _TOP_KEYS = ("format", "version", "inputs", "outputs", "hidden", "synapses", "next_id")
 _OPTIONAL_KEYS = ("meta",)
 
@@ -160,8 +161,10 @@ class Genome:
             not _is_int(self.next_id)
             or (seen and self.next_id <= max(seen))
             or (self.next_id < n_fixed)
+            or self.next_id > MAX_NEXT_ID
         ):
-            _fail(where, f"next_id {self.next_id!r} must be larger than every neuron id")
+            _fail(where, f"next_id {self.next_id!r} must be larger than every neuron id and "
+                  f"at most {MAX_NEXT_ID}")
         nonin = set(range(n_in, n_fixed)) | seen
         if set(self.bias) != nonin:
             _fail(where, "bias must have exactly one entry per output and hidden neuron")
@@ -420,6 +423,8 @@ def _parse(d: Any, where: str) -> Genome:
     top = max([n_fixed - 1, *hidden])
     if next_id <= top:
         _fail(where, f"next_id {next_id} must be larger than every neuron id (max {top})")
+    if next_id > MAX_NEXT_ID:
+        _fail(where, f"next_id {next_id} is beyond {MAX_NEXT_ID}; no run counts ids that far")
 
     meta = d.get("meta", {})
     if not isinstance(meta, dict):

@@ -1,0 +1,137 @@
+"""Hostile input, round three (issue 26): command-line shapes, worlds that make no sense,
+numbers and YAML that no run writes, and SIGTERM / SIGHUP, each ending in one line and exit 2
+(or the signal's code) with nothing lost."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import ens3_mj
+from ens3_mj.errors import run_guarded
+from ens3_mj.evolve import main
+
+GOLDEN = Path(__file__).resolve().parent / "golden" / "obstacle"
+SMALL = ["task=obstacle", "population=4", "steps=20", "generations=1", "log=none",
+         "workers=1"]
+
+
+def _refused(argv: list[str], capsys) -> str:
+    code = run_guarded(main, argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+@pytest.mark.parametrize("arg, words", [
+    ("seed=${seed}", "values are literal"),
+    ("seed=${oc.env:NOPE}", "values are literal"),
+    ("=5", "is not a config key"),
+    ("x" * 100_000 + "=1", "is not a config key"),
+    ("seed=1 seed=2", "seed is given twice"),
+    ("task=light task=obstacle", "task is given twice"),
+    ("hydra.run.dir=X", "does nothing in ens3-mj"),
+    ("seed=0,1", "gives several values"),
+    ("arena.lamps=[]", None),  # obstacle has none: fine
+])
+def test_command_line_shapes(tmp_path, capsys, arg, words):
+    argv = [*SMALL, *arg.split(" "), f"out={tmp_path / 'run'}"]
+    if words is None:
+        assert run_guarded(main, argv) == 0
+        return
+    line = _refused(argv, capsys)
+    assert words in line and "--multirun" not in line, line
+    assert not (tmp_path / "run" / "checkpoint.json").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["task=light", "arena.lamps=[]"], "needs a lamp"),
+    (["task=obstacle", "inputs=[proximity,light]"], "no lamp"),
+    (["task=obstacle", "inputs=[light]"], "inputs"),
+    (["task=light", "arena.lamps=[{pos:[50,50]}]"], "outside the walls"),
+    (["task=obstacle", "arena.obstacles=[{shape:cylinder,pos:[0.6,0],radius:0.05}]"],
+     "outside the walls"),
+    (["task=light_moving", "arena.lamp_motion={radius:0.6,period:10}"], "outside the walls"),
+])
+def test_worlds_that_make_no_sense(tmp_path, capsys, args, words):
+    line = _refused([*args, "population=4", "steps=20", "log=none", f"out={tmp_path / 'r'}"],
+                    capsys)
+    assert words in line, line
+
+
+def test_env_step_takes_exactly_two_finite_signals():
+    env = ens3_mj.load("obstacle", seed=0, overrides=["steps=5"])
+    env.reset()
+    for bad in (0.5, [0.1, 0.2, 0.3], [[0.1, 0.2]], "ab", [0.1, float("nan")]):
+        with pytest.raises(ValueError, match="motor signals"):
+            env.step(bad)
+    env.step([0.5, -0.5])
+
+
+def _golden_copy(tmp_path: Path) -> Path:
+    run = tmp_path / "run"
+    shutil.copytree(GOLDEN, run)
+    return run
+
+
+def test_numbers_no_run_writes_are_refused(tmp_path, capsys):
+    d = json.loads((GOLDEN / "best.json").read_text())
+    big = dict(d, synapses=[dict(d["synapses"][0], weight=int("9" * 401)), *d["synapses"][1:]])
+    f = tmp_path / "big.json"
+    f.write_text(json.dumps(big))
+    from ens3_mj.ens3.genome import Genome
+    from ens3_mj.errors import UserError
+
+    with pytest.raises(UserError, match="401-digit"):
+        Genome.load(f)
+    f.write_text(json.dumps(d).replace('"weight": ', '"weight": 1e400, "w": ', 1))
+    with pytest.raises(UserError, match="beyond the range"):
+        Genome.load(f)
+    f.write_text(json.dumps(dict(d, next_id=10**30)))
+    with pytest.raises(UserError, match="next_id"):
+        Genome.load(f)
+
+
+def test_config_yaml_with_an_alias_bomb_or_a_python_tag_is_refused_at_once(tmp_path, capsys):
+    run = _golden_copy(tmp_path)
+    text = (run / "config.yaml").read_text()
+    bomb = 'a: &a ["x","x","x","x","x","x","x","x","x"]\n' + "".join(
+        f"{c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+    (run / "config.yaml").write_text(bomb + text)
+    t0 = time.monotonic()
+    assert "anchor or alias" in _refused([f"resume={run}"], capsys)
+    assert time.monotonic() - t0 < 1.0
+    (run / "config.yaml").write_text('x: !!python/object/apply:os.system ["echo pwned"]\n'
+                                     + text)
+    assert "not valid YAML" in _refused([f"resume={run}"], capsys)
+    (run / "config.yaml").write_text(text.replace("seed: 3", "seed: ${oc.env:HOME}"))
+    assert "interpolation" in _refused([f"resume={run}"], capsys)
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_sigterm_and_sighup_stop_evolve_like_ctrl_c(tmp_path, sig, code):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", "task=obstacle",
+                             "population=10", "steps=400", "log=none", "workers=1",
+                             "generations=50", f"out={out}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    ck = out / "checkpoint.json"
+    t0 = time.time()
+    while not (ck.is_file() and json.loads(ck.read_text() or "{}").get("generation", 0) >= 1):
+        assert proc.poll() is None and time.time() - t0 < 120, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and f"resume={out}" in err
+    assert f"stopped by {signal.Signals(sig).name}" in err
+    done = json.loads(ck.read_text())["generation"]
+    assert len((out / "history.csv").read_text().splitlines()) == done + 1
