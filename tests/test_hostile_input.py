@@ -104,7 +104,8 @@ def test_config_yaml_with_an_alias_bomb_or_a_python_tag_is_refused_at_once(tmp_p
     run = _golden_copy(tmp_path)
     text = (run / "config.yaml").read_text()
     bomb = 'a: &a ["x","x","x","x","x","x","x","x","x"]\n' + "".join(
-        f"{c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+        f"{c}: &{c} [" + ",".join([f"*{p}"] * 9) + "]\n"
+        for p, c in zip("abcdefgh", "bcdefghi", strict=True))
     (run / "config.yaml").write_text(bomb + text)
     t0 = time.monotonic()
     assert "anchor or alias" in _refused([f"resume={run}"], capsys)
