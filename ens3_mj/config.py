@@ -235,6 +235,11 @@ class TaskSpec:
         if r.physics_timestep <= 0 or r.control_period <= 0:
             raise UserError("robot.control_period and robot.physics_timestep must be positive")
         ratio = r.control_period / r.physics_timestep
+        if round(ratio) > MAX_SUBSTEPS:
+            raise UserError(f"robot.control_period={r.control_period} / robot.physics_timestep="
+                            f"{r.physics_timestep} is {round(ratio)} physics steps per control "
+                            f"step, more than {MAX_SUBSTEPS}; raise the timestep or shorten the "
+                            "period (docs/limits.md)")
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise UserError(f"robot.control_period={r.control_period} must be a whole multiple "
                             f"of robot.physics_timestep={r.physics_timestep}")
@@ -328,6 +333,7 @@ MAX_SEED = 2**32 - 1  # numpy's legacy RandomState (episode seeds) takes seeds b
 MAX_POPULATION = 10_000
 MAX_GENERATIONS = 1_000_000
 MAX_STEPS = 100_000  # noise tables are drawn per step up front: 100k steps ~ 13 MB per seed
+MAX_SUBSTEPS = 1000  # physics steps per control step (the default is 2)
 MAX_EPISODES = 100  # episodes per evaluation (each one a full rollout)
 MAX_VALIDATION = 1000  # validation episodes per candidate
 MAX_HIDDEN = 1000  # also the genome files' limit (ens3_mj.ens3.genome.MAX_HIDDEN)

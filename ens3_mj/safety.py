@@ -78,11 +78,13 @@ def config_fingerprint(cfg: dict[str, Any], ignore: Iterable[str]) -> str:
 
 def check_fingerprint(ck: dict[str, Any], fingerprint: str, config: Path,
                       resume_keys: Iterable[str]) -> None:
-    """Refuse a resume whose config.yaml is not the one the checkpoint was written under (a
-    checkpoint without a fingerprint predates them and is taken as it is)."""
+    """Refuse a resume whose config.yaml is not the one the checkpoint was written under. A
+    checkpoint without a fingerprint is refused too: every checkpoint since the fingerprint
+    existed holds one, so a missing one is an edit (deleting it let an edited config resume)."""
     fp = ck.get("config_sha256")
     if fp is None:
-        return
+        raise _bad("config_sha256", "is missing (every checkpoint holds the fingerprint of its "
+                                    "config.yaml)")
     if not isinstance(fp, str) or len(fp) != 64 or fp.strip("0123456789abcdef"):
         raise _bad("config_sha256", f"is {_short(fp)}, not a sha256 hex digest")
     if fp != fingerprint:
@@ -199,6 +201,16 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
         _int(best["generation"], f"{name}.generation", 0, gen - 1)
         _finite(best["fitness"], f"{name}.fitness")
         _genome(best["genome"], f"{name}.genome", inputs, outputs, max_hidden)
+    # the bests are the history's maxima (a best.fitness of 1e308 would stay the best forever)
+    column = {"best_train": "best_fitness",
+              "best": "val_fitness" if "best_train" in ck else "best_fitness"}
+    for name, col in column.items():
+        if name not in ck:
+            continue
+        values = [float(r[col]) for r in history if r.get(col) not in (None, "")]
+        if values and float(ck[name]["fitness"]) != max(values):
+            raise _bad(f"{name}.fitness", f"is {_short(ck[name]['fitness'])}, but the highest "
+                                         f"{col} in its history is {max(values)!r}")
     if (cfg.get("algorithm") or "ens3") != "ens3":
         return  # NEAT / CMA-ES states: their from_state_dict checks format, version and fields
     state = _dict(ck.get("state"), "state", ("generation", "seed", "inputs", "outputs", "config",
@@ -211,6 +223,13 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
     if state["inputs"] != inputs or state["outputs"] != outputs:
         raise _bad("state.inputs", "do not match the task's sensors and motors")
     _dict(state["config"], "state.config")
+    from .ens3.algorithm import ens3_config
+
+    want = json.loads(json.dumps(ens3_config(cfg).to_dict()))
+    odd = [k for k in state["config"] if k in want and state["config"][k] != want[k]]
+    if odd:
+        raise _bad(f"state.config.{odd[0]}", f"is {_short(state['config'][odd[0]])}, but "
+                                             f"config.yaml gives {_short(want[odd[0]])}")
     _dict(state["rng"], "state.rng")
     pop = _list(state["population"], "state.population", most=most)
     if len(pop) < 2:

@@ -136,3 +136,31 @@ def test_sigterm_and_sighup_stop_evolve_like_ctrl_c(tmp_path, sig, code):
     assert f"stopped by {signal.Signals(sig).name}" in err
     done = json.loads(ck.read_text())["generation"]
     assert len((out / "history.csv").read_text().splitlines()) == done + 1
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda ck: ck["best"].update(fitness=1e308), "best.fitness"),
+    (lambda ck: ck.pop("config_sha256"), "config_sha256 is missing"),
+    (lambda ck: ck["state"]["config"].update(population=10**9), "state.config.population"),
+])
+def test_a_checkpoint_cannot_disagree_with_its_run(tmp_path, capsys, edit, words):
+    run = tmp_path / "run"
+    args = [a for a in SMALL if not a.startswith("generations=")]
+    assert run_guarded(main, [*args, "generations=2", f"out={run}"]) == 0
+    capsys.readouterr()
+    ck = json.loads((run / "checkpoint.json").read_text())
+    edit(ck)
+    (run / "checkpoint.json").write_text(json.dumps(ck))
+    line = _refused([f"resume={run}", "generations=3"], capsys)
+    assert words in line, line
+
+
+@pytest.mark.parametrize("args, words", [
+    (["robot.control_period=10", "robot.physics_timestep=1e-5"], "physics steps per control"),
+    (["algorithm=cmaes", "cmaes.hidden=1000000"], "parameters, more than"),
+])
+def test_work_per_step_is_bounded_by_the_schema(tmp_path, capsys, args, words):
+    t0 = time.monotonic()
+    line = _refused(["task=obstacle", *args, "population=4", "steps=20", "log=none",
+                     f"out={tmp_path / 'r'}"], capsys)
+    assert words in line and time.monotonic() - t0 < 10, line

@@ -44,6 +44,10 @@ STATE_VERSION = 1
 DEFAULTS: dict[str, Any] = section("cmaes")
 
 
+#: Parameters CMA-ES may search: its covariance is n x n and is eigendecomposed (O(n^3)).
+MAX_PARAMS = 2000
+
+
 def synapse_keys(n_in: int, n_out: int, hidden: int) -> list[tuple[int, int]]:
     """(source, target) of every synapse of the fixed network, in vector order."""
     non_input = range(n_in, n_in + n_out + hidden)
@@ -74,6 +78,12 @@ class CMAESAlgorithm:
         if s["hidden"] < 0 or s["sigma"] <= 0:
             raise UserError(f"cmaes.hidden={s['hidden']} must be >= 0 and cmaes.sigma="
                             f"{s['sigma']} > 0")
+        n_non = len(outputs) + s["hidden"]  # every neuron feeds every non-input neuron
+        n_par = (len(inputs) + n_non) * n_non + n_non
+        if n_par > MAX_PARAMS:
+            raise UserError(f"cmaes.hidden={s['hidden']} gives {n_par} parameters, more than "
+                            f"{MAX_PARAMS} (CMA-ES keeps a {MAX_PARAMS} x {MAX_PARAMS} "
+                            "covariance and decomposes it); use fewer hidden neurons")
         pop = cfg["population"]
         if isinstance(pop, bool) or not isinstance(pop, int) or pop < 2:
             raise UserError(f"population={pop!r} must be a whole number >= 2")
