@@ -60,16 +60,20 @@ def check_overrides(overrides: list[str]) -> None:
 
     global _KEY
     if _KEY is None:
-        _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+        # Hydra's own prefixes stay Hydra's: +key (add), ++key (add or set), ~key (delete)
+        _KEY = re.compile(r"(\+\+|\+|~)?[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
     seen: dict[str, str] = {}
     for word in overrides:
         key, sep, value = str(word).partition("=")
         shown = word if len(word) <= 60 else word[:57] + "..."
+        if not sep and word.startswith("~") and _KEY.fullmatch(word):
+            continue  # ~key: Hydra deletes the key (the schema then names what is missing)
         if not sep:
             raise UserError(f"argument {shown!r} is not key=value (see --help for the keys)")
         if len(key) > 200 or not _KEY.fullmatch(key):
             raise UserError(f"{shown!r}: {key[:40]!r} is not a config key (keys are dotted "
                             "names like robot.max_speed; see --help)")
+        key = key.lstrip("+~")
         if key == "hydra" or key.startswith("hydra."):
             raise UserError(f"{key} does nothing in ens3-mj (a run's folder is out=DIR, its "
                             "log is log.*); remove it")
@@ -658,8 +662,8 @@ def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
         if missing:
             raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
     check_fitness_keys(cfg["experiment"], cfg.get("fitness"))
-    check_world(cfg["experiment"], cfg["inputs"], cfg["arena"])
     _check_start_room(cfg["arena"])
+    check_world(cfg["experiment"], cfg["inputs"], cfg["arena"])
     return cfg
 
 
@@ -679,11 +683,15 @@ def check_world(experiment: str, inputs: list[str], arena: dict[str, Any]) -> No
             raise UserError(f"arena.obstacles[{i}] at {list(ob.pos)} lies outside the walls "
                             f"(|x|, |y| < {half:g} m); move it inside")
     for i, lamp in enumerate(lay.lamps):
-        reach = lay.lamp_motion.radius if (lay.lamp_motion and i == 0) else 0.0
-        if not (abs(lamp.pos[0]) + reach < half and abs(lamp.pos[1]) + reach < half):
-            raise UserError(f"arena.lamps[{i}] at {list(lamp.pos)}"
-                            + (f" (circling at {reach:g} m)" if reach else "")
-                            + f" lies outside the walls (|x|, |y| < {half:g} m); move it inside")
+        if lay.lamp_motion is not None and i == 0:  # it circles the centre at that radius
+            r = lay.lamp_motion.radius
+            if not r < half:
+                raise UserError(f"arena.lamp_motion.radius={r:g} takes lamp 0 outside the walls "
+                                f"(the circle must stay within {half:g} m of the centre)")
+            continue
+        if not (abs(lamp.pos[0]) < half and abs(lamp.pos[1]) < half):
+            raise UserError(f"arena.lamps[{i}] at {list(lamp.pos)} lies outside the walls "
+                            f"(|x|, |y| < {half:g} m); move it inside")
 
 
 def _check_start_room(arena: dict[str, Any]) -> None:

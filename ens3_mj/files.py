@@ -82,7 +82,7 @@ def load_json_file(path: str | os.PathLike[str], what: str) -> Any:
     return loads_json(read_text_capped(path, what), f"{what} {path}")
 
 
-def loads_yaml(text: str, what: str) -> Any:
+def loads_yaml(text: str, what: str, kind: str = "valid YAML") -> Any:
     """YAML as ens3-mj writes it, safely: plain data only (OmegaConf's safe loader, as the
     config was written: no `!!python` tags, duplicate keys refused), no anchors or aliases
     (an alias bomb would expand without bound; no file of ours uses them), and no `${...}`
@@ -102,8 +102,7 @@ def loads_yaml(text: str, what: str) -> Any:
     try:
         data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
-        raise UserError(f"{what} is not valid YAML ({' '.join(str(exc).split())[:200]})"
-                        ) from None
+        raise UserError(f"{what} is not {kind} ({' '.join(str(exc).split())[:200]})") from None
     except RecursionError:
         raise UserError(f"{what} is nested too deeply for an ens3-mj file") from None
 

@@ -24,6 +24,23 @@ os.environ["PYTHONPATH"] = os.pathsep.join(
     [str(ROOT), *[p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]])
 
 
+def last_wins(args) -> list[str]:
+    """`key=value` words with a key given again replaced in place by its later value: the
+    tests build a base command and override some of its keys; the commands themselves refuse
+    a key given twice (tests/test_hostile_input.py)."""
+    out: list[str] = []
+    where: dict[str, int] = {}
+    for a in args:
+        key, sep, _ = str(a).partition("=")
+        if sep and key in where:
+            out[where[key]] = a
+            continue
+        if sep:
+            where[key] = len(out)
+        out.append(a)
+    return out
+
+
 def _runs_listing() -> list[str] | None:
     runs = ROOT / "runs"
     return sorted(p.name for p in runs.iterdir()) if runs.is_dir() else None

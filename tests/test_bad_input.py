@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from conftest import last_wins
 
 from ens3_mj.config import compose, to_dict
 from ens3_mj.ens3.genome import Genome
@@ -29,7 +30,8 @@ SMALL = ["task=obstacle", "population=4", "steps=20", "workers=1", "log=none"]
 
 def _cli(module: str, *args: str, timeout: float = 60, env: dict | None = None
          ) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", f"ens3_mj.{module}", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", f"ens3_mj.{module}", *last_wins(args)],
+                          cwd=ROOT,
                           capture_output=True, text=True, timeout=timeout,
                           env={**os.environ, **(env or {})})
 
@@ -403,8 +405,9 @@ def test_lock_against_a_real_run_and_kill_9(tmp_path):
     """A second evolve and a resume on a running run are refused; after kill -9 of the owner
     the kernel has dropped the lock and the resume goes on."""
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *SMALL, "steps=200",
-                             "generations=100000", f"out={out}"], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve",
+                             *last_wins([*SMALL, "steps=200"]), "generations=100000",
+                             f"out={out}"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for(out / "checkpoint.json", proc)
@@ -467,8 +470,9 @@ def test_orphaned_workers_leave_quietly(tmp_path):
     """kill -9 of the parent: the pool workers see the pipe close and exit without EOFError
     tracebacks (their stderr is this pipe: communicate() returns once they have all gone)."""
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *SMALL, "workers=2",
-                             "steps=300", "generations=100000", f"out={out}"], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve",
+                             *last_wins([*SMALL, "workers=2", "steps=300"]),
+                             "generations=100000", f"out={out}"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for(out / "checkpoint.json", proc)
     proc.send_signal(signal.SIGKILL)

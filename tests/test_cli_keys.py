@@ -22,7 +22,7 @@ KEYS = (Key("seeds", int, 3, "seeds per experiment", lo=1),
 
 
 def test_typed_values_defaults_and_given():
-    a = parse_keys(["seeds=5", "cells=p, q", "quick=yes", "out=/tmp/y", "seeds=6"], KEYS)
+    a = parse_keys(["seeds=6", "cells=p, q", "quick=yes", "out=/tmp/y"], KEYS)
     assert a.seeds == 6 and a.cells == ["p", "q"] and a.quick is True
     assert a.out == Path("/tmp/y") and a.rate == 0.5 and a.mode == "a"
     assert a.given == {"seeds", "cells", "quick", "out"}
@@ -39,6 +39,7 @@ def test_typed_values_defaults_and_given():
     (["quick=maybe"], "quick='maybe' must be true or false"),
     (["mode=c"], "mode='c' is not one of a, b"),
     (["cells=,"], "cells= is empty; give e.g. cells=a,b"),
+    (["seeds=5", "seeds=6"], "seeds is given twice; give it once"),
 ])
 def test_one_line_errors_name_the_key_and_the_fix(argv, message):
     with pytest.raises(UserError) as e:

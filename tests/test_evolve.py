@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import last_wins
 
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
@@ -104,8 +105,9 @@ def test_resume_after_kill_9_mid_generation(tmp_path):
 
 def test_ctrl_c_checkpoints_and_exits_cleanly(tmp_path):
     out = tmp_path / "int"
-    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve", *SMALL, "workers=1",
-                             "generations=50", "steps=400", f"out={out}"],
+    proc = subprocess.Popen([sys.executable, "-m", "ens3_mj.evolve",
+                             *last_wins([*SMALL, "workers=1", "generations=50", "steps=400",
+                                         f"out={out}"])],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for_generation(out / "checkpoint.json", 1, proc)
     proc.send_signal(signal.SIGINT)

@@ -112,7 +112,7 @@ def test_config_yaml_with_an_alias_bomb_or_a_python_tag_is_refused_at_once(tmp_p
     assert time.monotonic() - t0 < 1.0
     (run / "config.yaml").write_text('x: !!python/object/apply:os.system ["echo pwned"]\n'
                                      + text)
-    assert "not valid YAML" in _refused([f"resume={run}"], capsys)
+    assert "not a valid config" in _refused([f"resume={run}"], capsys)
     (run / "config.yaml").write_text(text.replace("seed: 3", "seed: ${oc.env:HOME}"))
     assert "interpolation" in _refused([f"resume={run}"], capsys)
 
