@@ -523,15 +523,16 @@ class Transfer:
 
 
 def transfer_starts(genome_file: str | Path, task: str | TaskSpec, seeds: Sequence[int],
-                    duration: float = 30.0, baud: int = 38400, twin: str = "measured"
-                    ) -> Transfer:
+                    duration: float = 30.0, baud: int = 38400, twin: str = "measured",
+                    day: int | None = None) -> Transfer:
     """`transfer check` of one genome on the virtual Khepera from every seed in `seeds` (each
     a matching start in simulation and on the robot): the spread of the fitness ratio, not a
     single draw. The virtual Khepera answers as robot model `twin` (the check's `robot=`:
-    "measured" is the twin of the measured Khepera II, "model" the task's IR model)."""
+    "measured" is the twin of the measured Khepera II, "model" the task's IR model; `day`:
+    which measured day's twin, default the check's)."""
     from .transfer.check import check
 
     reports = [check(genome_file, task, port="virtual", seed=int(s), duration=duration,
-                     baud=baud, robot=twin) for s in seeds]
+                     baud=baud, robot=twin, day=day) for s in seeds]
     ratios = [float(r.fitness_ratio) for r in reports]
     return Transfer(ratios, reports, twin)

@@ -198,7 +198,8 @@ class RunDir:
         if not f.is_file():
             raise UserError(f"{self.path} holds no run (config.yaml missing); check the path")
         text = read_text_capped(f, "config")
-        data = loads_yaml(text, str(f), "a valid config")  # plain data: no tags, aliases or interpolations
+        # plain data: no tags, aliases or interpolations
+        data = loads_yaml(text, str(f), "a valid config")
         from omegaconf import OmegaConf
 
         try:
