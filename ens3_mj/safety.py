@@ -171,6 +171,8 @@ def validate_checkpoint(ck: dict[str, Any], cfg: dict[str, Any], inputs: list[st
                         outputs: list[str], columns: list[str]) -> None:
     """Check every field of a checkpoint against the run's config; UserError on the first
     problem. A checkpoint is written after a finished generation, so generation >= 1."""
+    if not isinstance(ck, dict):
+        raise _bad("file", f"holds {_short(ck)}, not a JSON object")
     max_hidden = min(int(cfg["variation"]["max_hidden"]), MAX_HIDDEN)
     most = 4 * MAX_POPULATION + 10
     gen = _int(ck.get("generation"), "generation", 1, MAX_GENERATIONS)
