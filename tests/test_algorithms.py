@@ -53,7 +53,8 @@ def _cfg(task: str, *overrides: str) -> dict:
 def test_ens3_history_unchanged_by_the_registry(tmp_path):
     """evolve with algorithm=ens3 (and without the key, as old runs were) writes the history of
     the ENS3 class driven by hand, byte for byte."""
-    args = [*SMALL, "generations=3", "seed=4"]
+    # validation off: the hand-driven loop below has no validator (val_fitness stays empty)
+    args = [*SMALL, "generations=3", "seed=4", "validation.episodes=0"]
     assert main([*args, f"out={tmp_path / 'a'}"]) == 0
     assert main([*args, "algorithm=ens3", f"out={tmp_path / 'b'}"]) == 0
     assert _history(tmp_path / "a") == _history(tmp_path / "b")
@@ -205,7 +206,9 @@ def test_episodes_from_gives_the_ens3_runs_episode_seeds(tmp_path):
         col = [ln.split(",")[1] for ln in _history(out).decode().splitlines()]
         ref = [ln.split(",")[1] for ln in _history(tmp_path / "e").decode().splitlines()]
         assert col == ref
-        evals = [int(ln.split(",")[-1]) for ln in _history(out).decode().splitlines()[1:]]
+        lines = _history(out).decode().splitlines()
+        k = lines[0].split(",").index("evaluations")
+        evals = [int(ln.split(",")[k]) for ln in lines[1:]]
         assert evals == [10, 10, 10]  # population x generations, exactly
 
 
