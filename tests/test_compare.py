@@ -20,7 +20,7 @@ from ens3_mj.config import TaskSpec
 from ens3_mj.errors import UserError
 from ens3_mj.paths import tasks_dir
 from ens3_mj.rundir import RunDir
-from ens3_mj.study import load_grid, measure_settings
+from ens3_mj.study import load_grid, measure_settings, winner
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASURE = ["starts=2", "horizons=60,150", "dark_starts=1", "dark_steps=60", "transfer=0.3",
@@ -75,16 +75,17 @@ def test_compare_measures_with_the_study_and_reuses_runs_and_measurements(tmp_pa
                     assert s["claims"][k] == v or (v != v and s["claims"][k] != s["claims"][k])
                 c = s["claims"]
                 rd = RunDir(run)
-                last = rd.generations()[-1]
-                genome = rd.genome(last)
-                assert c[f"generation_{task}"] == last == 1
+                # measured on the validated winner (best.json), as the study measures
+                g, genome, _ = winner(run)
+                assert c[f"generation_{task}"] == g and g in (0, 1)
+                assert genome.to_dict() == rd.best().to_dict()
                 assert c["bistable_last"] == len(bistable_elements(genome))
                 assert 0.0 <= c["bistable_generations"] <= 1.0
                 assert (c["bistable_population"] == c["bistable_population"]) == (algo == "ens3")
                 assert len(c[f"transfer_{task}_p10_p90"]) == 2
                 assert math.isfinite(c[f"transfer_{task}"])
                 if task == "obstacle":
-                    # the same numbers as the study's measure, from the last generation's best
+                    # the same numbers as the study's measure, from the winner
                     ex = exploration(genome, TaskSpec.from_config(rd.load_config()), 2,
                                      (60, 150))
                     assert c["coverage_long"] == float(np.median([x.coverage[1] for x in ex]))
