@@ -33,6 +33,7 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     assert [r["run"] for r in rows[:2]] == ["reference: braitenberg_explorer",
                                             "reference: wall_follower"]
     (row,) = [r for r in rows if r.get("which") == "last"]
+    assert len([r for r in rows if r.get("which") == "winner"]) == 1  # measured beside it
     assert row["best_F1"] == float(hist[-1]["best_task_fitness"])
     assert 0.0 <= row["coverage_short"] <= row["coverage_long"] <= 1.0
     assert row["starts"] == 2 and row["resembles"] in ("braitenberg_explorer", "wall_follower")
@@ -40,7 +41,10 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     claim6 = results["6"]["rows"]
     assert all(r["gens_with_bistable"].endswith(("/12", "/8")) for r in claim6)
     light = results["4"]["rows"][0]
-    assert 0.0 <= light["reach_fraction"] <= 1.0 and light["generation"] == 7
+    # claims 4 and 5 are measured on the light run's validated winner (best.json)
+    won = json.loads((runs / "light-seed0" / "best.json").read_text())["meta"]
+    assert won["selected_by"] == "validation"
+    assert 0.0 <= light["reach_fraction"] <= 1.0 and light["generation"] == won["generation"]
     assert 0.0 <= light["backwards_share"] <= 1.0 and 0.03 <= light["F2_optimal_circle_m"] <= 0.3
     assert results["1"]["runs"] == [(runs / "obstacle-seed0").as_posix()]
     transfer = results["7"]["rows"]
