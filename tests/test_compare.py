@@ -79,7 +79,9 @@ def test_compare_measures_with_the_study_and_reuses_runs_and_measurements(tmp_pa
                 g, genome, _ = winner(run)
                 assert c[f"generation_{task}"] == g and g in (0, 1)
                 assert genome.to_dict() == rd.best().to_dict()
-                assert c["bistable_last"] == len(bistable_elements(genome))
+                # claim 6 counts the elements of the last generation's best (element_history)
+                last = rd.genome(rd.generations()[-1])
+                assert c["bistable_last"] == len(bistable_elements(last))
                 assert 0.0 <= c["bistable_generations"] <= 1.0
                 assert (c["bistable_population"] == c["bistable_population"]) == (algo == "ens3")
                 assert len(c[f"transfer_{task}_p10_p90"]) == 2

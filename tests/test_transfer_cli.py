@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import last_wins
 from test_transfer_exits import OUTPUTS, forward_genome, nan_genome
 
 from ens3_mj.ens3.genome import Genome
@@ -117,8 +118,8 @@ def _assert_one_line(code: int, out: str, err: str, message: str) -> None:
 def test_bad_value_one_line_exit_2_before_the_robot_moves(files, emulator, capsys, command,
                                                           extra, message):
     before = len(emulator.commands())
-    code, out, err = _run([command, f"genome={files['good']}", "task=light",
-                           f"port={emulator.port}", *extra], capsys)
+    code, out, err = _run(last_wins([command, f"genome={files['good']}", "task=light",
+                                     f"port={emulator.port}", *extra]), capsys)
     _assert_one_line(code, out, err, message)
     assert len(emulator.commands()) == before  # nothing reached the robot
 
