@@ -116,7 +116,25 @@ def run_guarded(main: Callable[[list[str]], int | None], argv: list[str], *,
             return code
 
 
+_skip_exit_handlers = False
+
+
+def skip_exit_handlers() -> None:
+    """Ask run_cli to leave without the interpreter's exit handlers: a library whose handler
+    would wait forever (Rerun's shutdown on a dead file writer) must not hang a command that
+    has already said how it ended and kept its files."""
+    global _skip_exit_handlers
+    _skip_exit_handlers = True
+
+
 def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = None) -> NoReturn:
     """Run a command-line entry point, turning UserError into a one-line message and exit 2;
     SIGTERM and SIGHUP stop it as Ctrl-C does (exit 143 / 129)."""
-    sys.exit(run_guarded(main, sys.argv[1:] if argv is None else argv, guard=stop_signals))
+    code = run_guarded(main, sys.argv[1:] if argv is None else argv, guard=stop_signals)
+    if _skip_exit_handlers:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 
 import mujoco
 import numpy as np
@@ -416,6 +417,25 @@ def test_pool_gives_up_when_workers_keep_dying(tmp_path, monkeypatch):
         pool.close()
 
 
+def _non_loopback_sockets() -> list:
+    """The listening (and UDP) sockets of this process and its descendants (the Ray
+    instance it started) that are reachable from another machine."""
+    import ipaddress
+
+    import psutil
+
+    mine = {p.pid for p in psutil.Process().children(recursive=True)} | {os.getpid()}
+    bad = []
+    for c in psutil.net_connections(kind="inet"):
+        if c.pid not in mine or not (c.status == psutil.CONN_LISTEN or not c.raddr):
+            continue
+        ip = ipaddress.ip_address(c.laddr.ip.split("%")[0])
+        ip = getattr(ip, "ipv4_mapped", None) or ip
+        if not ip.is_loopback:
+            bad.append((c.laddr.ip, c.laddr.port, psutil.Process(c.pid).name()))
+    return bad
+
+
 def test_ray_equals_local(tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
     spec = load_spec("light", ["steps=120"])
@@ -423,15 +443,16 @@ def test_ray_equals_local(tmp_path, monkeypatch):
     local = LocalEvaluator(spec).evaluate(pop, 4)
     token = tmp_path / "die"
     monkeypatch.setenv(DIE_ENV, str(token))
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        ev = make_evaluator(spec, workers=2, kind="ray")
+        ev = make_evaluator(spec, workers=2, kind="ray")  # starts its own local Ray instance
         try:
             assert ev.evaluate(pop, 4) == local
+            assert _non_loopback_sockets() == []  # GCS, raylet, workers, agents: 127.0.0.1
             token.touch()  # one actor dies in its next call; its chunk is redone
             assert ev.evaluate(pop, 4) == local
             assert not token.exists()
         finally:
             ev.close()
     finally:
-        ray.shutdown()
+        if ray.is_initialized():
+            ray.shutdown()

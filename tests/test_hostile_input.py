@@ -164,3 +164,50 @@ def test_work_per_step_is_bounded_by_the_schema(tmp_path, capsys, args, words):
     line = _refused(["task=obstacle", *args, "population=4", "steps=20", "log=none",
                      f"out={tmp_path / 'r'}"], capsys)
     assert words in line and time.monotonic() - t0 < 10, line
+
+
+def _file_size_limit(limit: int):
+    import resource
+
+    def set_limit() -> None:  # in the child: writes beyond `limit` bytes fail with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return set_limit
+
+
+def test_a_recording_past_the_file_size_limit_ends_in_one_line_and_resumes(tmp_path):
+    """The recording's file writer dies mid-run (ulimit -f): one line that says what the
+    recording holds and how to go on, exit 2 within the flush bound, no hang at exit; the
+    checkpoint is intact and the same run resumes to its end."""
+    out = tmp_path / "run"
+    args = ["task=obstacle", "population=6", "generations=8", "steps=300", "workers=1",
+            "log.replay_every=1", f"out={out}"]
+    proc = subprocess.run([sys.executable, "-m", "ens3_mj.evolve", *args],
+                          preexec_fn=_file_size_limit(150_000), capture_output=True, text=True,
+                          timeout=120)
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(errors) == 1 and "the recording stopped at" in errors[0], proc.stderr
+    assert "file-size limit" in errors[0] and f"resume={out}" in errors[0]
+    done = json.loads((out / "checkpoint.json").read_text())["generation"]
+    assert 0 < done < 8  # it failed mid-run, after at least one checkpoint
+    rows = (out / "history.csv").read_text().splitlines()
+    assert len(rows) == done + 1  # header + one row per checkpointed generation
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.evolve", f"resume={out}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    again = (out / "history.csv").read_text().splitlines()
+    assert len(again) == 9 and again[:len(rows)] == rows
+    assert (out / "recording_part2.rrd").stat().st_size > 0
+
+
+@pytest.mark.parametrize("target", ["/proc/x.rrd", "FILE/x.rrd"])
+def test_replay_into_an_unwritable_place_is_one_line_before_any_work(tmp_path, target):
+    run = _golden_copy(tmp_path)
+    target = target.replace("FILE", str(run / "best.json"))  # a path through a file
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "ens3_mj.replay", str(run), "starts=50",
+                        f"out={target}"], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"error: cannot write the recording {target}"), lines
+    assert time.monotonic() - t0 < 30  # refused before 50 rollouts ran

@@ -33,6 +33,8 @@ class RayEvaluator:
         self._own = not ray.is_initialized()
         if self._own and address:
             check_ray_address(address)
+        if self._own and not address:
+            loopback_only()
         if self._own:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      ignore_reinit_error=True, **({} if address else {"num_cpus": workers}))
@@ -106,6 +108,21 @@ class RayEvaluator:
         self.actors = []
         if self._own:
             self.ray.shutdown()
+
+
+def loopback_only() -> None:
+    """Make the local Ray instance that ray.init is about to start listen on 127.0.0.1 only.
+
+    Ray 2.58-2.61 on Linux binds its GCS, raylets, workers and agents to every interface
+    ("::" / 0.0.0.0 / the node's address; 12 non-loopback sockets measured with psutil during
+    an evaluation), and `_node_ip_address="127.0.0.1"` is turned back into the node's
+    address. The switch Ray keeps for single-machine use on macOS / Windows (its local node IP
+    is then the loopback one) gives every socket 127.0.0.1: set for the processes ray.init
+    starts (environment) and for this one (the constant is read at import)."""
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False
 
 
 class _RayWorker:

@@ -51,7 +51,13 @@ from .drawing import (
     replay_line,
     sampled_steps,
 )
-from .recorder import NullRecorder, RerunRecorder, check_log_config, make_recorder
+from .recorder import (
+    NullRecorder,
+    RecordingFailed,
+    RerunRecorder,
+    check_log_config,
+    make_recorder,
+)
 from .stream import (
     APP_ID,
     DEFAULT_PORT,
@@ -78,7 +84,8 @@ __all__ = [
     "SERIES", "START", "TRANSFER_APP_ID", "WALL", "NullRecorder", "RerunRecorder",
     "check_log_config", "close_stream", "collision_steps", "compact_recording",
     "default_blueprint", "entities", "has_footer", "log_episode", "log_evolution_styles",
-    "log_network", "log_scene", "make_recorder", "open_stream", "recording_parts",
+    "RecordingFailed", "log_network", "log_scene", "make_recorder", "open_stream",
+    "recording_parts",
     "recording_path", "repair_recording", "replay_line", "rerun_binary", "run_recording_id",
     "sampled_steps", "set_index", "spawn_viewer", "viewer_command",
 ]

@@ -3,13 +3,15 @@ each finished generation and the replays evolve hands it; `make_recorder` picks 
 
 from __future__ import annotations
 
+import contextlib
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..config import TaskSpec
 from ..defaults import default
-from ..errors import UserError
+from ..errors import UserError, clip, skip_exit_handlers
 from ..rundir import HistoryRow
 from . import entities as E
 from .blueprint import default_blueprint
@@ -67,6 +69,16 @@ def check_log_config(cfg: dict[str, Any]) -> None:
     _log_int(log_cfg, "replay_stride", 1)
 
 
+#: the longest a flush may wait for its sink (s)
+FLUSH_TIMEOUT_S = 10.0
+
+
+class RecordingFailed(UserError):
+    """A sink that stopped taking data mid-run (a full disk, a file-size limit, a viewer that
+    went away): the run ends with one line; the checkpoint, written before the recording,
+    stays the last finished generation's."""
+
+
 class RerunRecorder:
     """Streams one run's evolution, and the replays evolve hands it, to Rerun.
 
@@ -87,6 +99,10 @@ class RerunRecorder:
         self._summaries: dict[int, list[str]] = {}
         self._rec: rr.RecordingStream | None = None
         self._error: BaseException | None = None
+        self.run_dir = Path(run_dir)
+        self.failed: RecordingFailed | None = None  # the first sink failure, kept for the loop
+        self._recorded = -1  # the last generation the recording holds
+        self._flushing = threading.Lock()
         args = (cfg, run_dir, resumed, bool(log_cfg.get("spawn")), log_cfg.get("connect"))
         if args[3] or args[4]:  # a viewer that cannot be reached fails here, before any work
             self._open(*args)
@@ -136,6 +152,11 @@ class RerunRecorder:
     def log_generation(self, result: GenerationResult, wall_s: float) -> None:
         """Statistics, best network and summary of one generation, on the generation timeline
         (the network and summary also at the first step of its replay)."""
+        with self._sink(f"generation {result.generation}"):
+            self._log_generation(result, wall_s)
+        self._recorded = result.generation
+
+    def _log_generation(self, result: GenerationResult, wall_s: float) -> None:
         import rerun as rr
 
         rec, g = self.rec, result.generation
@@ -174,11 +195,18 @@ class RerunRecorder:
             lines = [*lines, "", "**replay**: pending (evolve runs it beside the next generation)"]
         rec.log(E.SUMMARY, rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
         rec.reset_time()
-        rec.flush()
+        self._flush()
 
     def log_replay(self, generation: int, replay: RolloutResult) -> None:
         """The replay of generation's best and the summary with its outcome (from any thread:
         Rerun's time context is per thread)."""
+        try:
+            with self._sink(f"the replay of generation {generation}"):
+                self._log_replay(generation, replay)
+        except RecordingFailed:
+            pass  # on the replay thread: kept in self.failed, raised by the next generation
+
+    def _log_replay(self, generation: int, replay: RolloutResult) -> None:
         import rerun as rr
 
         g = generation
@@ -189,13 +217,48 @@ class RerunRecorder:
         log_episode(self.rec, self.spec, replay, E.GENERATION, g, g * self.stride,
                     every=self.sample_every)
         self.rec.reset_time()
-        self.rec.flush()
+        self._flush()
+
+    def _flush(self) -> None:
+        """One flush at a time, bounded: two threads flushing into a sink whose writer has
+        died can wait forever in Rerun 0.41 (evolve's loop and the replay thread, seen under
+        `ulimit -f`); a healthy file takes milliseconds, a slow viewer a few seconds."""
+        with self._flushing:
+            if self.failed is not None:
+                raise self.failed
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+
+    @contextlib.contextmanager
+    def _sink(self, what: str) -> Iterator[None]:
+        """Rerun's sink errors (RuntimeError from its writer thread, OSError) as one
+        RecordingFailed that says what is kept; after the first, nothing more is written."""
+        if self.failed is not None:
+            raise self.failed
+        try:
+            yield
+        except RecordingFailed:
+            raise
+        except (RuntimeError, OSError) as exc:
+            where = self.path if self.path is not None else "the Rerun viewer"
+            kept = ("nothing of this run" if self._recorded < 0
+                    else f"generations up to {self._recorded}")
+            why = clip(str(exc), 80) or type(exc).__name__
+            self.failed = RecordingFailed(
+                f"the recording stopped at {what}: cannot write to {where} "
+                f"({why}: a full disk, a file-size limit or a closed viewer?); it holds "
+                f"{kept}, checkpoint.json the last finished generation: free space (or drop "
+                f"log.connect) and continue with resume={self.run_dir}")
+            raise self.failed from None
 
     def close(self) -> None:
-        """Flush and close the recording (the file gets its footer), then compact it."""
+        """Flush and close the recording (the file gets its footer), then compact it; a
+        recording that failed is left as it is (its sink is gone)."""
         try:
             rec = self.rec
         except Exception:  # noqa: BLE001 - it never opened: nothing to close
+            return
+        if self.failed is not None:  # its writer is dead: disconnect(), Rerun's shutdown and
+            skip_exit_handlers()  # the stream's drop at exit can wait for it forever (0.41)
             return
         close_stream(rec)
         if self.path is not None and self.path.is_file():

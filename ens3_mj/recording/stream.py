@@ -16,7 +16,7 @@ import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import UserError
+from ..errors import UserError, clip
 from ..rundir import RESUME_KEYS
 from . import entities
 
@@ -175,7 +175,7 @@ def open_stream(app_id: str, recording_id: str | None, path: Path | None, spawn:
 
     sinks: list[Any] = []
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        writable(path)
         sinks.append(rr.FileSink(str(path)))
     rec = rr.RecordingStream(app_id, recording_id=recording_id)
     rec.set_log_time_enabled(False)  # no wall-clock timeline: a recording's times are its own
@@ -194,8 +194,25 @@ def open_stream(app_id: str, recording_id: str | None, path: Path | None, spawn:
             raise UserError(f"log.connect: no Rerun viewer answers at {connect}; start one with "
                             "`rerun` first, or drop log.connect")
         sinks.append(rr.GrpcSink(str(connect)))
-    rec.set_sinks(*sinks, default_blueprint=blueprint)
+    try:
+        rec.set_sinks(*sinks, default_blueprint=blueprint)
+    except RuntimeError as exc:  # what the check above cannot foresee (a race, a quota)
+        raise UserError(f"cannot open the recording {path} ({clip(str(exc), 100)}); choose "
+                        "another out= path or free space") from None
     return rec
+
+
+def writable(path: Path) -> None:
+    """The recording's folder and file can be written: a UserError now, before any work,
+    instead of Rerun's RuntimeError once its writer thread starts (`out=/proc/x.rrd`, a
+    read-only folder, a path through a file)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise UserError(f"cannot write the recording {path} ({exc.strerror or exc}); choose "
+                        "another out= path (a writable folder)") from None
 
 
 def close_stream(rec: rr.RecordingStream) -> None:
