@@ -368,8 +368,9 @@ class KheperaClient:
         plural = "s" if tries > 1 else ""
         what = f"after {tries} attempt{plural} (timeout {self.timeout:.2f} s each)"
         if last.timeout:
+            none = "no reply" if not last.received else "only an incomplete reply (no line end)"
             raise KheperaTimeout(
-                f"no reply to {request!r} from {self.port_name} {what}; last received "
+                f"{none} to {request!r} from {self.port_name} {what}; last received "
                 f"{last.received!r}; check the cable, the baud rate ({self.baud}) and that the "
                 "robot is switched on in serial mode"
             )
