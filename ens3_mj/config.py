@@ -112,8 +112,7 @@ def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
         text = _one_line(exc)
         if "To append to your config use +" in text:  # Hydra's hint: a new key, which the
             key = text.split("'")[1] if "'" in text else text  # schema refuses anyway
-            raise UserError(f"unknown key {key!r}; check the spelling (see --help for the "
-                            "keys)") from None
+            raise UserError(f"unknown key {key!r}; {did_you_mean(key)}") from None
         raise UserError(f"bad override: {text} (see --help for the keys)") from None
     finally:
         GlobalHydra.instance().clear()
@@ -631,6 +630,18 @@ def _same_kind(key: str, v: Any, default: Any) -> None:
         _fail_key(key, "must be a string", v)
 
 
+def did_you_mean(key: str) -> str:
+    """The fix for a misspelt key: the closest known keys (difflib), else the pointer to
+    --help."""
+    import difflib
+
+    known = sorted(set(SCHEMA) | set(_default_leaves()))
+    close = difflib.get_close_matches(str(key)[:200], known, n=2, cutoff=0.75)
+    if close:
+        return "did you mean " + " or ".join(close) + "? (see --help for the keys)"
+    return "check the spelling (see --help for the keys)"
+
+
 def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
     """Check a whole run config against SCHEMA; return it, or raise one-line UserError."""
     if not isinstance(cfg, dict) or not cfg:
@@ -651,7 +662,7 @@ def validate_config(cfg: Any, where: str = "config") -> dict[str, Any]:
             continue
         if key not in defaults:
             raise UserError(f"{where}: unknown key {key!r} (it would be ignored); remove it or "
-                            "check the spelling (see --help for the keys)")
+                            f"{did_you_mean(key)}")
         _same_kind(key, v, defaults[key])
     if cfg["workers"] > max_workers():
         raise UserError(f"workers={cfg['workers']} is more than {max_workers()} "

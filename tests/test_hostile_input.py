@@ -40,6 +40,8 @@ def _refused(argv: list[str], capsys) -> str:
     ("task=light task=obstacle", "task is given twice"),
     ("hydra.run.dir=X", "does nothing in ens3-mj"),
     ("seed=0,1", "gives several values"),
+    ("populaton=5", "did you mean population?"),
+    ("robot.nosie.motor=0.1", "did you mean robot.noise.motor?"),
     ("arena.lamps=[]", None),  # obstacle has none: fine
 ])
 def test_command_line_shapes(tmp_path, capsys, arg, words):
