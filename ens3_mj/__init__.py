@@ -11,7 +11,16 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 
 __version__ = "0.1.0"
 
-__all__ = ["load", "known_tasks", "__version__"]
+__all__ = ["Controller", "controller", "load", "known_tasks", "__version__"]
+
+
+def __getattr__(name: str):
+    # the controller API without importing MuJoCo and Hydra at `import ens3_mj`
+    if name in ("Controller", "controller"):
+        from . import policy as _c
+
+        return getattr(_c, name)
+    raise AttributeError(f"module 'ens3_mj' has no attribute {name!r}")
 
 
 def known_tasks() -> list[str]:

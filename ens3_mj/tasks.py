@@ -50,7 +50,10 @@ class KheperaTask(composer.Task):
         return self._task_observables
 
     def action_spec(self, physics) -> specs.BoundedArray:
-        return specs.BoundedArray((2,), np.float64, -1.0, 1.0, name="motor_left,motor_right")
+        # bounds shaped (2,) like the action (a 0-d bound makes the natural
+        # `Box(spec.minimum, spec.maximum)` a scalar box)
+        return specs.BoundedArray((2,), np.float64, np.full(2, -1.0), np.full(2, 1.0),
+                                  name="motor_left,motor_right")
 
     def after_compile(self, physics, random_state) -> None:
         # always sense light here: observations include both modalities in every task; the
