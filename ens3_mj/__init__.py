@@ -11,6 +11,28 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 
 __version__ = "0.1.0"
 
+
+def _check_interpreter() -> None:
+    """`python -m ens3_mj.CMD` with an interpreter that lacks the dependencies (the venv not
+    activated): one line naming the interpreter to use, not a ModuleNotFoundError traceback
+    from deep inside. Only for commands (sys.argv[0] is "-m" while Python locates one)."""
+    import sys
+    from importlib.util import find_spec
+
+    if not sys.argv or sys.argv[0] != "-m":
+        return
+    missing = [m for m in ("numpy", "mujoco", "dm_control", "hydra", "rerun", "serial")
+               if find_spec(m) is None]
+    if missing:
+        print(f"error: {sys.executable} cannot import {', '.join(missing)}: run ens3-mj with "
+              "the interpreter it was installed into (.venv/bin/python -m ens3_mj..., or "
+              "`source .venv/bin/activate` first; install: see the README's quick start)",
+              file=sys.stderr)
+        raise SystemExit(2)
+
+
+_check_interpreter()
+
 __all__ = ["Controller", "controller", "load", "known_tasks", "__version__"]
 
 

@@ -108,3 +108,16 @@ def test_readme_snippets_run_as_written(tmp_path, monkeypatch, capsys):
     f1 = float(re.search(r"F1 = ([-\d.]+)", out).group(1))
     spec = TaskSpec.from_config(RunDir(run).load_config())
     assert f1 == pytest.approx(Rollout(spec).run(RunDir(run).best(), 1).fitness, abs=0.05)
+
+
+def test_a_command_without_the_venv_is_one_line():
+    """`python -m ens3_mj.evolve` from an interpreter without the dependencies (here: the
+    venv's own, with its site-packages switched off by -S) names the interpreter to use."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-S", "-m", "ens3_mj.evolve", "task=light"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "cannot import" in lines[0] and ".venv/bin/python" in lines[0], lines
