@@ -65,16 +65,24 @@ def yaml_comments(path: Path) -> tuple[dict[str, str], str, str]:
     pending: list[str] = []
     stack: list[tuple[int, str]] = []
     seen_key = False
+    last: tuple[str, int] | None = None  # the key whose inline comment may go on, its '#' column
     for line in path.read_text(encoding="utf-8").splitlines():
         stripped = line.strip()
         if not stripped:
             if not seen_key and pending:
                 header, pending = pending, []
             pending = []
+            last = None
             continue
         if stripped.startswith("#"):
-            pending.append(stripped.lstrip("#").strip())
+            text = stripped.lstrip("#").strip()
+            if last is not None and line.index("#") == last[1]:  # aligned: it goes on
+                comments[last[0]] += " " + text
+                continue
+            last = None
+            pending.append(text)
             continue
+        last = None
         if not seen_key and pending and not header:
             header, pending = pending, []
         indent = len(line) - len(line.lstrip())
@@ -92,9 +100,12 @@ def yaml_comments(path: Path) -> tuple[dict[str, str], str, str]:
         while stack and stack[-1][0] >= indent:
             stack.pop()
         key = ".".join([k for _, k in stack] + [m.group(1)])
-        note = _inline_comment(m.group(2)) or " ".join(pending)
+        inline = _inline_comment(m.group(2))
+        note = inline or " ".join(pending)
         if note:
             comments[key] = note
+        if inline:
+            last = (key, line.index("#", len(line) - len(line.lstrip()) + len(m.group(1))))
             if m.group(2).lstrip().startswith("{"):  # a flow mapping: its keys share the note
                 comments[key + ".*"] = note
         stack.append((indent, m.group(1)))

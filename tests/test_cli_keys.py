@@ -81,3 +81,16 @@ def test_compare_refuses_a_bad_value_before_it_runs_anything(tmp_path):
     line = _one_line("compare", f"out={tmp_path / 'c'}", "seeds=0,x", cwd=tmp_path)
     assert line == "error: seeds='x' is not an integer; give e.g. seeds=0,1,2"
     assert not (tmp_path / "c").exists()
+
+
+def test_help_comments_that_go_on_below_their_key_are_whole():
+    """A key's inline comment continued on aligned comment lines is one whole comment in
+    --help (it used to stop mid-sentence and lend its rest to the next key)."""
+    from ens3_mj.cli import yaml_comments
+    from ens3_mj.config import tasks_dir
+
+    comments = yaml_comments(tasks_dir() / "_defaults.yaml")[0]
+    assert comments["robot.noise.motor"].endswith("every control step (the paper's "
+                                                  "simulator); 0 = off")
+    assert comments["robot.latency_steps"].endswith("docs/transfer.md)")
+    assert not comments.get("selection.pressure", "").startswith("U(0.95")
