@@ -86,8 +86,8 @@ def check_overrides(overrides: list[str]) -> None:
                             "resolved); write the value itself")
         if _top_level_comma(value):
             raise UserError(f"{shown} gives several values; a run takes one (a list is "
-                            f"{key}=[a,b]); for several seeds run one command per seed, or "
-                            "python -m ens3_mj.study / ens3_mj.reproduce")
+                            f"{key}=[a,b]); only seed= sweeps (seed=0,1,2 runs one folder per "
+                            "seed); for other factors python -m ens3_mj.study")
 
 
 def compose(task: str, overrides: list[str] | None = None) -> DictConfig:

@@ -2,6 +2,7 @@
 
     python -m ens3_mj.evolve task=obstacle seed=3 generations=100 workers=2 out=runs/obs3
     python -m ens3_mj.evolve resume=runs/obs3            # continue a stopped run
+    python -m ens3_mj.evolve task=obstacle seed=0,1,2    # a seed sweep: a folder per seed
     python -m ens3_mj.evolve task=obstacle algorithm=neat out=runs/obs-neat   # or cmaes
     python -m ens3_mj.evolve task=light --help           # every key, its default, its comment
 
@@ -102,6 +103,9 @@ def history_row(r: GenerationResult, val_fitness: float | None = None, episodes:
 # -- the run ---------------------------------------------------------------------------------
 
 def main(argv: list[str]) -> int:
+    seeds, argv = seed_sweep(argv)
+    if seeds is not None:
+        return _sweep(seeds, argv)
     task, resume, overrides, help_ = parse_args(argv)
     if help_:
         return print_help(task or "light")
@@ -110,6 +114,60 @@ def main(argv: list[str]) -> int:
         return _main(task, resume, overrides, argv, lock)[0]
     finally:
         lock.release()  # the kernel would at exit; main() may run in a longer-lived process
+
+
+#: the most runs one seed sweep may start
+MAX_SWEEP = 1000
+
+
+def seed_sweep(argv: list[str]) -> tuple[list[int] | None, list[str]]:
+    """`seed=0,1,2` or `seed=range(A,B)` (Hydra's sweep syntax): the seeds and argv without
+    that word; (None, argv) for one run."""
+    import re
+
+    words = [a for a in argv if a.startswith("seed=")]
+    if len(words) != 1:
+        return None, argv  # none, or given twice: the single-run checks say so
+    value = words[0][5:].replace(" ", "")
+    m = re.fullmatch(r"range\((\d+),(\d+)\)", value)
+    if m:
+        seeds = list(range(int(m.group(1)), int(m.group(2))))
+    elif "," in value:
+        parts = value.split(",")
+        if not all(re.fullmatch(r"\d+", p) for p in parts):
+            raise UserError(f"seed={words[0][5:]!r}: a seed sweep lists whole numbers "
+                            "(seed=0,1,2 or seed=range(0,3))")
+        seeds = [int(p) for p in parts]
+    else:
+        return None, argv
+    if not seeds or len(set(seeds)) != len(seeds) or len(seeds) > MAX_SWEEP:
+        raise UserError(f"seed={words[0][5:]!r}: a sweep needs 1..{MAX_SWEEP} different seeds")
+    if any(a.startswith("resume=") for a in argv):
+        raise UserError("resume= continues one run; resume each run of a sweep on its own")
+    return seeds, [a for a in argv if a is not words[0]]
+
+
+def _sweep(seeds: list[int], argv: list[str]) -> int:
+    """One run folder per seed, in sequence (each run uses the workers itself); with out=DIR
+    each goes to DIR/seedN, else to the default runs/TASK-seedN."""
+    out = next((a[4:] for a in argv if a.startswith("out=")), None)
+    rest = [a for a in argv if not a.startswith("out=")]
+    emit(f"seed sweep: {len(seeds)} runs (seeds {', '.join(map(str, seeds))}), one after "
+         "another")
+    done: list[str] = []
+    for s in seeds:
+        one = [*rest, f"seed={s}", *([f"out={Path(out) / f'seed{s}'}"] if out else [])]
+        task, resume, overrides, _ = parse_args(one)
+        lock = RunLock(None)
+        try:
+            code, run = _main(task, resume, overrides, one, lock)
+        finally:
+            lock.release()
+        if code != 0:
+            return code
+        done.append(f"seed {s}: {run.path}")
+    emit("seed sweep done:\n  " + "\n  ".join(done))
+    return 0
 
 
 def run(task: str | None = None, overrides: Sequence[str] = (), *,

@@ -39,7 +39,9 @@ def _refused(argv: list[str], capsys) -> str:
     ("seed=1 seed=2", "seed is given twice"),
     ("task=light task=obstacle", "task is given twice"),
     ("hydra.run.dir=X", "does nothing in ens3-mj"),
-    ("seed=0,1", "gives several values"),
+    ("robot.noise.motor=0.1,0.2", "gives several values"),
+    ("seed=0,x", "lists whole numbers"),
+    ("seed=1,1", "different seeds"),
     ("populaton=5", "did you mean population?"),
     ("robot.nosie.motor=0.1", "did you mean robot.noise.motor?"),
     ("arena.lamps=[]", None),  # obstacle has none: fine
@@ -213,3 +215,18 @@ def test_replay_into_an_unwritable_place_is_one_line_before_any_work(tmp_path, t
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert lines[0].startswith(f"error: cannot write the recording {target}"), lines
     assert time.monotonic() - t0 < 30  # refused before 50 rollouts ran
+
+
+def test_a_seed_sweep_runs_one_folder_per_seed_each_the_run_of_its_seed(tmp_path, capsys):
+    """seed=0,1 (Hydra's sweep syntax) runs one folder per seed in sequence; each folder's
+    history is the one a single run with that seed writes."""
+    sweep = tmp_path / "sweep"
+    argv = [a for a in SMALL if not a.startswith("generations")] + ["generations=2"]
+    assert run_guarded(main, [*argv, "seed=range(0,2)", f"out={sweep}"]) == 0
+    out = capsys.readouterr().out
+    assert "seed sweep: 2 runs" in out and f"seed 1: {sweep / 'seed1'}" in out
+    assert run_guarded(main, [*argv, "seed=1", f"out={tmp_path / 'one'}"]) == 0
+    assert (sweep / "seed1" / "history.csv").read_bytes() == \
+        (tmp_path / "one" / "history.csv").read_bytes()
+    assert (sweep / "seed0" / "history.csv").read_bytes() != \
+        (sweep / "seed1" / "history.csv").read_bytes()
