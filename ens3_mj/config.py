@@ -11,6 +11,7 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from functools import cached_property, lru_cache
+from pathlib import Path
 from typing import Any, NoReturn
 
 from omegaconf import DictConfig, OmegaConf
@@ -91,20 +92,60 @@ def check_overrides(overrides: list[str]) -> None:
 
 
 def compose(task: str, overrides: list[str] | None = None) -> DictConfig:
-    """Compose `tasks/<task>.yaml` with Hydra overrides like `seed=3 fitness.alpha=0.5`."""
+    """Compose `tasks/<task>.yaml` (or a task file `path/x.yaml`) with Hydra overrides like
+    `seed=3 fitness.alpha=0.5`."""
+    tasks = known_tasks()
+    if str(task).endswith((".yaml", ".yml")):
+        return _compose_file(Path(task), overrides)
+    if task not in tasks:
+        raise UserError(f"unknown task {task!r}; known tasks: {', '.join(tasks)} (or "
+                        "task=path/to/file.yaml)")
+    return _compose_in(tasks_dir(), task, overrides)
+
+
+def _compose_file(path: Path, overrides: list[str] | None) -> DictConfig:
+    """A task file outside the package, composed with the package's tasks beside it (its
+    `defaults` may name _defaults or any task, e.g. obstacle); its task name is its stem, and a
+    `task:` the file itself gives must say the same. The run folder's config.yaml is the
+    resolved config, so resume and replay never need the file again."""
+    import shutil
+    import tempfile
+
+    from .files import loads_yaml
+
+    if not path.is_file():
+        raise UserError(f"task file {path} not found; give task=NAME (known: "
+                        f"{', '.join(known_tasks())}) or the path of a .yaml file")
+    name = path.stem
+    if name in known_tasks() or name.startswith("_") or not name.replace("_", "").isalnum():
+        raise UserError(f"task file {path}: name it something other than a package task and "
+                        "with letters, digits and _ only (its name is the file's stem)")
+    own = loads_yaml(path.read_text(encoding="utf-8"), str(path))
+    if not isinstance(own, dict):
+        raise UserError(f"task file {path} is not a mapping of keys; start from tasks/*.yaml")
+    if own.get("task", name) != name:
+        raise UserError(f"task file {path} says task: {own['task']}; a task file's name is its "
+                        f"stem: write task: {name} or leave task: out")
+    with tempfile.TemporaryDirectory(prefix="ens3-mj-task-") as d:
+        for f in tasks_dir().glob("*.yaml"):
+            shutil.copyfile(f, Path(d) / f.name)
+        shutil.copyfile(path, Path(d) / f"{name}.yaml")
+        cfg = _compose_in(Path(d), name, overrides)
+    cfg.task = name  # inherited from the task it builds on otherwise
+    return cfg
+
+
+def _compose_in(folder: Path, task: str, overrides: list[str] | None) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    tasks = known_tasks()
-    if task not in tasks:
-        raise UserError(f"unknown task {task!r}; known tasks: {', '.join(tasks)}")
     check_overrides(list(overrides or []))
     GlobalHydra.instance().clear()
     try:
-        with initialize_config_dir(config_dir=str(tasks_dir()), version_base=None):
+        with initialize_config_dir(config_dir=str(folder), version_base=None):
             cfg = hydra_compose(config_name=task, overrides=list(overrides or []))
     except RecursionError:
         raise UserError("an override is nested too deeply; simplify it") from None

@@ -221,10 +221,13 @@ def summary_text(cfg: dict[str, Any], out: Path, best: dict[str, Any], history: 
         if recording.name != "recording.rrd":  # a resume's part: the parts are one recording
             shown = _shown(recording.parent / "recording") + "*.rrd"  # (docs/rerun.md)
         lines.append(f"  open the recording:   {tool('rerun')} {shown}")
+    from .config import known_tasks
+
+    task = cfg["task"] if cfg["task"] in known_tasks() else f"PATH/TO/{cfg['task']}.yaml"
     lines += [
         f"  replay the best:      {py} -m ens3_mj.replay {run} starts=5",
         f"  check on a (virtual) Khepera: {py} -m ens3_mj.transfer check "
-        f"genome={_shown(rd.best_file)} task={cfg['task']} port=virtual",
+        f"genome={_shown(rd.best_file)} task={task} port=virtual",
     ]
     return "\n".join(lines)
 

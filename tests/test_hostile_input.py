@@ -230,3 +230,28 @@ def test_a_seed_sweep_runs_one_folder_per_seed_each_the_run_of_its_seed(tmp_path
         (tmp_path / "one" / "history.csv").read_bytes()
     assert (sweep / "seed0" / "history.csv").read_bytes() != \
         (sweep / "seed1" / "history.csv").read_bytes()
+
+
+def test_a_task_file_outside_the_package(tmp_path, capsys):
+    """task=path/x.yaml composes a user's file with the package's tasks (here it builds on
+    obstacle); the run folder's config.yaml is the whole config, so replay and resume work
+    after the file is gone; a task: that is not the file's stem is one line."""
+    f = tmp_path / "my_arena.yaml"
+    f.write_text("defaults:\n  - obstacle\n  - _self_\nsteps: 40\n"
+                 "arena: {obstacles: [{shape: cylinder, pos: [0.2, 0.2], radius: 0.04}]}\n")
+    run = tmp_path / "run"
+    assert run_guarded(main, [f"task={f}", "population=4", "generations=1", "log=none",
+                              "workers=1", f"out={run}"]) == 0
+    from ens3_mj.rundir import RunDir
+
+    cfg = RunDir(run).load_config()
+    assert cfg["task"] == "my_arena" and cfg["steps"] == 40 and cfg["experiment"] == "obstacle"
+    assert len(cfg["arena"]["obstacles"]) == 1
+    f.unlink()
+    assert run_guarded(main, [f"resume={run}", "generations=2"]) == 0
+    assert len((run / "history.csv").read_text().splitlines()) == 3
+    capsys.readouterr()
+    for text, words in (("task: other\n", "task: my_arena"), ("[1, 2]\n", "not a mapping")):
+        f.write_text(text)
+        assert words in _refused([f"task={f}", f"out={tmp_path / 'r2'}"], capsys)
+    assert "not found" in _refused([f"task={tmp_path / 'nope.yaml'}"], capsys)
