@@ -147,6 +147,16 @@ def seed_sweep(argv: list[str]) -> tuple[list[int] | None, list[str]]:
     return seeds, [a for a in argv if a is not words[0]]
 
 
+def _run_locked(argv: list[str]) -> tuple[int, RunDir]:
+    """One run of `argv`, its run folder's lock released when it ends."""
+    task, resume, overrides, _ = parse_args(argv)
+    lock = RunLock(None)
+    try:
+        return _main(task, resume, overrides, argv, lock)
+    finally:
+        lock.release()
+
+
 def _sweep(seeds: list[int], argv: list[str]) -> int:
     """One run folder per seed, in sequence (each run uses the workers itself); with out=DIR
     each goes to DIR/seedN, else to the default runs/TASK-seedN."""
@@ -157,12 +167,7 @@ def _sweep(seeds: list[int], argv: list[str]) -> int:
     done: list[str] = []
     for s in seeds:
         one = [*rest, f"seed={s}", *([f"out={Path(out) / f'seed{s}'}"] if out else [])]
-        task, resume, overrides, _ = parse_args(one)
-        lock = RunLock(None)
-        try:
-            code, run = _main(task, resume, overrides, one, lock)
-        finally:
-            lock.release()
+        code, run = _run_locked(one)
         if code != 0:
             return code
         done.append(f"seed {s}: {run.path}")
@@ -178,13 +183,7 @@ def run(task: str | None = None, overrides: Sequence[str] = (), *,
     limited to generations, workers, evaluator, ray_address, log). Returns the run folder; a
     run that stopped before its last generation (Ctrl-C) is a UserError saying how to go on."""
     argv = [f"resume={resume}"] if resume is not None else [f"task={task}"] if task else []
-    argv += list(overrides)
-    task, resume_, rest, _ = parse_args(argv)
-    lock = RunLock(None)
-    try:
-        code, rd = _main(task, resume_, rest, argv, lock)
-    finally:
-        lock.release()
+    code, rd = _run_locked([*argv, *overrides])
     if code != 0:
         raise UserError(f"evolution of {rd.path} stopped (exit {code}); rerun to resume it")
     return rd
