@@ -229,7 +229,7 @@ def ensure(plan: Plan, s: Settings) -> Path:
 
 #: 2 (issue 23): the transfer column's simulation side runs the run's own world (1: the
 #: task's default world), the validated winner is measured, with its fresh-start F1
-MEASURE_VERSION = 2
+MEASURE_VERSION = 3  # 3: fresh-start F1 is the paper's F1 in every fitness variant
 
 
 def winner(run: Path) -> tuple[int, Genome, Path]:
@@ -253,6 +253,14 @@ def _last_best(run: Path) -> tuple[int, Genome, TaskSpec, dict[str, Any], Path]:
     return g, genome, TaskSpec.from_config(cfg), cfg, file
 
 
+def paper_f1(spec: TaskSpec) -> TaskSpec:
+    """The run's world scored with the paper's F1: fresh-start F1 compares runs evolved under
+    any fitness variant (fm, straight) with each other and with the references."""
+    if spec.experiment != "obstacle":
+        return spec
+    return dataclasses.replace(spec, fitness={**spec.fitness, "variant": "f1"})
+
+
 def _median(xs: list[float]) -> float:
     xs = [float(x) for x in xs if x == x]
     return float(statistics.median(xs)) if xs else math.nan
@@ -274,7 +282,7 @@ def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
 
     g, genome, spec, cfg, file = _last_best(run)
     h0, h1 = (int(x) for x in m["horizons"])
-    ex = exploration(genome, spec, int(m["starts"]), (h0, h1))
+    ex = exploration(genome, paper_f1(spec), int(m["starts"]), (h0, h1))
     hist = element_history(run)
     trace = Rollout(spec).run(genome, 1000, trace=True).trace
     # the simulation side in the run's own world (its overrides), the robot the measured twin
@@ -282,7 +290,7 @@ def measure_obstacle(run: Path, m: dict[str, Any]) -> dict[str, Any]:
                          float(m["transfer_duration"]))
     pick = {}
     if RunDir(run).best_train_file.is_file():  # validated: the training pick, measured alike
-        tx = exploration(RunDir(run).best_train(), spec, int(m["starts"]), (h0, h1))
+        tx = exploration(RunDir(run).best_train(), paper_f1(spec), int(m["starts"]), (h0, h1))
         pick = {"train_pick_F1_fresh": _median([e.f1 for e in tx]),
                 "train_pick_coverage_long": _median([e.coverage[1] for e in tx]),
                 "train_pick_collisions": int(sum(e.collided for e in tx))}
@@ -382,7 +390,7 @@ def references(cell: str, plan: Plan, m: dict[str, Any], s: Settings) -> dict[st
     out = {}
     for name in REFERENCE_NAMES:
         ref = reference(name).with_inputs(spec.input_labels)  # e.g. the constant input, unwired
-        ex = exploration(ref, spec, int(m["starts"]), tuple(m["horizons"]))
+        ex = exploration(ref, paper_f1(spec), int(m["starts"]), tuple(m["horizons"]))
         out[name] = {"F1": _median([e.f1 for e in ex]),
                      "coverage_short": _median([e.coverage[0] for e in ex]),
                      "coverage_long": _median([e.coverage[1] for e in ex]),
