@@ -27,13 +27,7 @@ class Controller:
     Also a dm_control policy: `controller(time_step)` resets itself on the first step."""
 
     def __init__(self, genome: Genome, spec: TaskSpec) -> None:
-        if len(genome.outputs) != MOTORS:
-            raise UserError(f"the genome has {len(genome.outputs)} outputs; a Khepera controller "
-                            "needs the two outputs motor_left, motor_right")
-        if list(genome.inputs) != spec.input_labels:
-            raise UserError(f"the genome's {len(genome.inputs)} inputs do not match task "
-                            f"{spec.name}'s {len(spec.input_labels)} inputs "
-                            f"({', '.join(spec.inputs)}); give the task it was evolved for")
+        spec_for(genome, spec)
         self.genome = genome
         self.spec = spec
         self.network = Network(genome)
@@ -45,21 +39,17 @@ class Controller:
         """From a genome file or a run folder (its best.json, the validated winner). The task
         defaults to the run's own config.yaml (its world and inputs), found beside the file."""
         path = Path(path)
-        run = path if path.is_dir() else path.parent
-        file = run / "best.json" if path.is_dir() else path
-        if not file.is_file():
-            raise UserError(f"genome file {file} not found; give a genome JSON or a run folder")
-        genome = Genome.load(file)
+        genome = load_genome(path)
         if task is None:
             from .rundir import RunDir
 
+            run = path if path.is_dir() else path.parent
             if not (run / "config.yaml").is_file():
-                raise UserError(f"{file} has no config.yaml beside it to say its task; give "
+                raise UserError(f"{path} has no config.yaml beside it to say its task; give "
                                 "task=NAME (e.g. controller(path, task='light'))")
-            spec = TaskSpec.from_config(RunDir(run).load_config())
-        else:
-            spec = task if isinstance(task, TaskSpec) else load_spec(task, overrides)
-        return cls(genome, spec)
+            return cls(genome, TaskSpec.from_config(RunDir(run).load_config()))
+        return cls(genome, load_spec(task, overrides) if not isinstance(task, TaskSpec)
+                   else task)
 
     def reset(self) -> None:
         """Zero the network's state (a new episode)."""
@@ -76,6 +66,37 @@ class Controller:
         if time_step.first():
             self.reset()
         return self.act(time_step.observation)
+
+
+def load_genome(genome: Genome | str | Path | None) -> Genome:
+    """A genome from a genome file or a run folder (its best.json, the validated winner)."""
+    if isinstance(genome, Genome):
+        return genome
+    if genome is None or genome == "":
+        raise UserError("genome=PATH is required (e.g. genome=runs/light-seed0/best.json)")
+    path = Path(genome)
+    if path.is_dir():
+        from .rundir import RunDir
+
+        path = RunDir(path).best_file
+    if not path.is_file():
+        raise UserError(f"genome file {path} not found; give a genome JSON or a run directory")
+    return Genome.load(path)
+
+
+def spec_for(genome: Genome, task: str | TaskSpec) -> TaskSpec:
+    """The task's spec, once the genome fits it: two motor outputs, the task's inputs."""
+    spec = task if isinstance(task, TaskSpec) else load_spec(task)
+    if len(genome.outputs) != MOTORS:
+        raise UserError(f"the genome has {len(genome.outputs)} output(s) {genome.outputs[:4]} "
+                        f"but a Khepera has {MOTORS} motors; give a genome evolved with the "
+                        "two outputs motor_left, motor_right")
+    if list(genome.inputs) != spec.input_labels:
+        raise UserError(f"the genome's {len(genome.inputs)} inputs do not match task "
+                        f"{spec.name}'s {len(spec.input_labels)} inputs (the genome's "
+                        f"{genome.inputs[:3]}..., the task's {spec.input_labels[:3]}...); "
+                        "pick the task it was evolved for")
+    return spec
 
 
 def controller(path: str | Path, task: str | TaskSpec | None = None,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..cli import Key, help_table
-from ..config import TaskSpec, load_spec
+from ..config import TaskSpec
 from ..ens3.genome import Genome
 from ..ens3.network import Network
 from ..episode import (
@@ -35,7 +35,8 @@ from ..episode import (
     window_mean,
 )
 from ..errors import UserError
-from ..evaluation import Rollout, network_inputs
+from ..evaluation import Rollout
+from ..policy import Controller, load_genome, spec_for
 from ..robot import PULSES_PER_M, dimensions
 from .cli import Session
 from .loop import LoopResult, StepRecord, check_link, run_loop, stopping
@@ -90,16 +91,13 @@ STOP_DEADLINE_S = 2.0  # how long the final D,0,0 is resent on silence or noise
 MM_PER_PULSE = 1000.0 / PULSES_PER_M
 AXLE_MM = dimensions().axle * 1000.0  # the compiled model's wheel separation
 SATURATED = 1000  # a proximity reading this high means touching (the sensor saturates <= 10 mm)
-MOTORS = 2
 
 
 class GenomeController:
     """The evolved network as a loop controller: readings in, integer wheel speeds out."""
 
     def __init__(self, genome: Genome, spec: TaskSpec, max_speed: float) -> None:
-        self.spec = spec
-        self.net = Network(genome)
-        self.net.reset()
+        self.policy = Controller(genome, spec)
         self.max_speed = max_speed
         self.motors: list[np.ndarray] = []
         self.light: list[np.ndarray] = []
@@ -108,7 +106,7 @@ class GenomeController:
         if len(light) == 0:
             light = np.full(8, 500.0)
         with np.errstate(all="ignore"):  # a NaN is reported below, not as a numpy warning
-            raw = self.net.step(network_inputs(self.spec, proximity, light))
+            raw = self.policy.act({"proximity": proximity, "light": light})
         if not np.all(np.isfinite(raw)):
             raise NonFiniteOutput(f"the genome's network output {raw.tolist()} is not finite "
                                   f"at step {len(self.motors)}")
@@ -171,34 +169,6 @@ class Options:
         return int(round(self.duration / self.spec.robot.control_period))
 
 
-def _load_genome(genome: Genome | str | Path | None) -> Genome:
-    if isinstance(genome, Genome):
-        return genome
-    if genome is None or genome == "":
-        raise UserError("genome=PATH is required (e.g. genome=runs/light-seed0/best.json)")
-    path = Path(genome)
-    if path.is_dir():
-        from ..rundir import RunDir
-
-        path = RunDir(path).best_file
-    if not path.is_file():
-        raise UserError(f"genome file {path} not found; give a genome JSON or a run directory")
-    return Genome.load(path)
-
-
-def _spec_for(genome: Genome, task: str | TaskSpec) -> TaskSpec:
-    spec = task if isinstance(task, TaskSpec) else load_spec(task)
-    if len(genome.outputs) != MOTORS:
-        raise UserError(f"the genome has {len(genome.outputs)} output(s) {genome.outputs[:4]} "
-                        f"but a Khepera has {MOTORS} motors; give a genome evolved with the "
-                        "two outputs motor_left, motor_right")
-    if list(genome.inputs) != spec.input_labels:
-        raise UserError(f"the genome's {len(genome.inputs)} inputs {genome.inputs[:3]}... do "
-                        f"not match task {spec.name}'s {len(spec.input_labels)} inputs "
-                        f"{spec.input_labels[:3]}...; pick the task it was evolved for")
-    return spec
-
-
 def check_outputs(genome: Genome, spec: TaskSpec, steps: int = 50) -> None:
     """Refuse, before the robot moves, a genome whose network gives NaN/inf on plain inputs
     (finite but huge weights): a robot cannot be driven by it."""
@@ -255,8 +225,8 @@ def parse_options(command: str, values: Mapping[str, Any],
                             "not a folder; create the folder first")
         if not os.access(out.parent, os.W_OK):
             raise UserError(f"out={out}: the folder {out.parent} is not writable")
-    genome = _load_genome(v["genome"])
-    spec = _spec_for(genome, v["task"])
+    genome = load_genome(v["genome"])
+    spec = spec_for(genome, v["task"])
     period = spec.robot.control_period
     if duration < period - 1e-9:
         raise UserError(f"duration={duration:g} s is shorter than one control period "
