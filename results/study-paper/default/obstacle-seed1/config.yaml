@@ -5,7 +5,7 @@ steps: 5000
 workers: 2
 evaluator: pool
 ray_address: null
-out: /work/repro-runs/obstacle-seed1
+out: results/repro-new-world/obstacle-seed1
 algorithm: ens3
 episodes_from: null
 log:
@@ -142,9 +142,9 @@ provenance:
   run_id: obstacle-seed1-20261215T155823Z-0560f8
   ens3_mj: 0.1.0
   git_commit: 4f2151b7b0d10b6b9afb25913ea8b9b9e21e2a66
-  command: /work/venv/bin/python -m ens3_mj.evolve task=obstacle seed=1 out=/work/repro-runs/obstacle-seed1
+  command: .venv/bin/python -m ens3_mj.evolve task=obstacle seed=1 out=results/repro-new-world/obstacle-seed1
     workers=2 log.replay_every=10 generations=200
-  cwd: /work/wt/repro
+  cwd: .
   date: '2026-12-15T15:58:23+00:00'
   host: vm
   platform: Linux-6.18.44-fc-v2633-x86_64-with-glibc2.36

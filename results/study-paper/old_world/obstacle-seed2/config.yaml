@@ -142,11 +142,11 @@ provenance:
   run_id: obstacle-seed2-20261215T204455Z-abfed5
   ens3_mj: 0.1.0
   git_commit: b555f82c5361995b8e681dcab73ea979a2ed39d0
-  command: /work/venv/bin/python -m ens3_mj.evolve task=obstacle seed=2 generations=200
+  command: .venv/bin/python -m ens3_mj.evolve task=obstacle seed=2 generations=200
     population=50 steps=5000 robot.ir_model=roadnarrows robot.noise.motor=0.0 robot.latency_steps=0
     variation.evolve_bias=true out=runs/study-paper/old_world/obstacle-seed2 log=none
     workers=2 evaluator=pool
-  cwd: /work/wt/exp2
+  cwd: .
   date: '2026-12-15T20:44:55+00:00'
   host: vm
   platform: Linux-6.18.44-fc-v2633-x86_64-with-glibc2.36

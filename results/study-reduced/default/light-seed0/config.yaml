@@ -116,10 +116,10 @@ provenance:
   run_id: light-seed0-20261215T171627Z-02cd57
   ens3_mj: 0.1.0
   git_commit: 4a6e76a5aa99092c4833c62f66194f84ff38252c
-  command: /work/venv/bin/python -m ens3_mj.evolve task=light seed=0 generations=50
+  command: .venv/bin/python -m ens3_mj.evolve task=light seed=0 generations=50
     population=40 steps=2000 out=runs/study/default/light-seed0 log=none workers=1
     evaluator=pool
-  cwd: /work/wt/exp
+  cwd: .
   date: '2026-12-15T17:16:27+00:00'
   host: vm
   platform: Linux-6.18.44-fc-v2633-x86_64-with-glibc2.36

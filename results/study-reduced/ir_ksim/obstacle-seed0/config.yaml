@@ -142,10 +142,10 @@ provenance:
   run_id: obstacle-seed0-20261215T175816Z-3daedf
   ens3_mj: 0.1.0
   git_commit: 4a6e76a5aa99092c4833c62f66194f84ff38252c+dirty
-  command: /work/venv/bin/python -m ens3_mj.evolve task=obstacle seed=0 generations=80
+  command: .venv/bin/python -m ens3_mj.evolve task=obstacle seed=0 generations=80
     population=40 steps=2000 robot.ir_model=ksim out=runs/study/ir_ksim/obstacle-seed0
     log=none workers=1 evaluator=pool
-  cwd: /work/wt/exp
+  cwd: .
   date: '2026-12-15T17:58:16+00:00'
   host: vm
   platform: Linux-6.18.44-fc-v2633-x86_64-with-glibc2.36

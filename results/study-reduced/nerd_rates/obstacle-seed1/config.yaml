@@ -142,10 +142,10 @@ provenance:
   run_id: obstacle-seed1-20261215T193548Z-b466e8
   ens3_mj: 0.1.0
   git_commit: 4a6e76a5aa99092c4833c62f66194f84ff38252c+dirty
-  command: /work/venv/bin/python -m ens3_mj.evolve task=obstacle seed=1 generations=80
+  command: .venv/bin/python -m ens3_mj.evolve task=obstacle seed=1 generations=80
     population=40 steps=2000 variation.chain=nerd out=runs/study/nerd_rates/obstacle-seed1
     log=none workers=1 evaluator=pool
-  cwd: /work/wt/exp
+  cwd: .
   date: '2026-12-15T19:35:48+00:00'
   host: vm
   platform: Linux-6.18.44-fc-v2633-x86_64-with-glibc2.36
