@@ -1,4 +1,4 @@
-"""Lockstep's lagged order (two MuJoCo calls per robot, used with a latency >= 1 and no light)
+"""Lockstep's lagged order (two MuJoCo calls per robot, used with a latency >= 1)
 against its split order (three calls): the same numbers, traces and failures, bit for bit.
 
 tests/test_evaluator.py checks both orders against the composer task; this file pins the two
@@ -9,6 +9,7 @@ incrementally, and the bench's population of evolved networks.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ens3_mj import bench
 from ens3_mj.config import load_spec
@@ -112,3 +113,42 @@ def test_batch_of_few_robots_equals_the_loop(monkeypatch):
         assert batch._bt is not None and loop._bt is None
         assert any(r.collided for r in ra)  # robots go near the walls
         assert all(_same(a, b) for a, b in zip(ra, rb, strict=True))
+
+
+def _light_population(spec, n: int) -> list[Genome]:
+    """Evolved-looking networks with light and proximity synapses (tests/test_evaluator's)."""
+    from test_evaluator import population
+
+    return population(spec, n)
+
+
+@pytest.mark.parametrize(("task", "overrides"), [
+    ("light", ["steps=250"]),
+    ("light_moving", ["steps=200", "robot.latency_steps=3"]),  # a lamp that moves, older inputs
+    ("light_two", ["steps=200", "robot.ir_model=ksim"]),
+])
+def test_light_in_the_lagged_order_equals_the_split_order(task, overrides):
+    """Light sensed in the lagged order (its F2 reward one step late, the lines of sight cast
+    on one static MjData) through the Batch and through the loop, against the split order:
+    the same results and traces, for a full batch on one seed and for mixed seeds fed
+    incrementally with traces; and the IR casts were skipped on many steps (`RayCull`), not
+    all: robots near a wall cast."""
+    from ens3_mj.evaluation import engine
+
+    spec = load_spec(task, overrides)
+    pop = _light_population(spec, engine.BATCH_MIN + 4)
+    batch, split = _pair(spec)
+    loop = Lockstep(spec)
+    loop._batched = False
+    runs = [e.run(pop, 3) for e in (batch, loop, split)]
+    assert batch._bt is not None and loop._bt is None
+    assert all(_same(a, b) and _same(c, b) for a, c, b in zip(*runs, strict=True))
+    for eng in (batch, loop, split):
+        for k, g in enumerate(pop):
+            eng.submit(k, g, seed=k % 3, trace=k % 5 == 0)
+    da, dc, db = (e.drain(len(pop)) for e in (batch, loop, split))
+    assert all(_same(a, b) and _same(c, b) for a, c, b in zip(da, dc, db, strict=True))
+    steps = sum(r.steps for r in runs[0]) + sum(r.steps for r in da)  # robot-steps
+    assert steps // 10 < batch.culled < steps  # both kinds of step were taken
+    assert loop.culled == batch.culled and split.culled == 0
+

@@ -302,13 +302,14 @@ class TermDuringStop(StaticRobot):
 
 def test_sigterm_during_the_stop_is_delivered_after_it():
     robot = TermDuringStop()
+    before = signal.getsignal(signal.SIGTERM)  # (a test runner's worker may have its own)
     with cli.termination_signals():
         with pytest.raises(cli.Signalled) as exc:
             run_loop(robot, lambda p, l: (5, 5), period_s=0.01, steps=2)
-        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL  # ours, restored
+        assert signal.getsignal(signal.SIGTERM) is not before  # ours, restored
     assert exc.value.signum == signal.SIGTERM
     assert robot.completed and robot.speeds == (0, 0)
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_a_full_disk_after_the_run_is_a_user_fix_not_a_bug():

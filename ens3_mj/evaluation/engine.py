@@ -126,15 +126,18 @@ class SafeGrid:
 
     CELL = 0.005  # m
 
-    def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int) -> None:
+    def __init__(self, spec: TaskSpec, model: mujoco.MjModel, root_body: int,
+                 reach: float | None = None) -> None:
         d = mujoco.MjData(model)
         mujoco.mj_forward(model, d)
         paired = set(model.pair_geom1.tolist()) | set(model.pair_geom2.tolist())
         robot = [g for g in range(model.ngeom)
                  if model.body_rootid[model.geom_bodyid[g]] == root_body
                  and (model.geom_contype[g] or model.geom_conaffinity[g] or g in paired)]
-        self.reach = max(float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
-                         + float(model.geom_rbound[g]) for g in robot)
+        # `reach`: another radius around the robot's root to keep clear (the IR rays')
+        self.reach = reach if reach is not None else max(
+            float(np.linalg.norm(d.geom_xpos[g] - d.xpos[root_body]))
+            + float(model.geom_rbound[g]) for g in robot)
         margin = 2.0 * float(model.geom_margin.max()) + 1e-3
         half = spec.layout.half
         h = self.CELL
@@ -169,6 +172,65 @@ class _Job:
     genome: Genome
     seed: int
     trace: bool
+
+
+class RayCull:
+    """When the 40 IR casts can be skipped exactly: with nothing the rays see (geom group 0:
+    the floor, walls and obstacles) within PROX_RANGE of any ray origin, every ray reads "no
+    hit", which every IR model reads as it reads a hit beyond range (checked here on the
+    model's `readings`). Walls and obstacles are vertical prisms, so a horizontal clearance
+    above the ray sites' radius + PROX_RANGE rules them out (a `SafeGrid` of that reach);
+    the floor is ruled out while the robot is nearly level (tilt <= TILT_DEG, root height >=
+    its rest height - 1 mm): the lowest ray then meets the floor beyond PROX_RANGE. `None` from
+    `make` when that cannot hold (a second plane, a ray that meets the floor within range at
+    the tilt bound, an IR model that reads a far hit otherwise than none)."""
+
+    TILT_DEG = 2.0
+
+    def __init__(self, grid: SafeGrid, zmin: float, q2max: float) -> None:
+        self.grid, self.zmin, self.q2max = grid, zmin, q2max
+
+    @classmethod
+    def make(cls, spec: TaskSpec, model: mujoco.MjModel, episode: Episode, root: int
+             ) -> RayCull | None:
+        from ..sensors import PROX_RANGE
+
+        g0 = np.flatnonzero(model.geom_group == 0)
+        planes = [g for g in g0 if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+        if len(planes) != 1 or not np.array_equal(model.geom_quat[planes[0]], [1, 0, 0, 0]):
+            return None
+        z0 = float(model.geom_pos[planes[0]][2])
+        d = mujoco.MjData(model)
+        mujoco.mj_resetData(model, d)
+        episode.start(d, (0.0, 0.0, 0.0))  # the rest pose at the origin (level)
+        rmat = d.xmat[root].reshape(3, 3)
+        sens = model.sensor_objid[model.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER]
+        off = (d.site_xpos[sens] - d.xpos[root]) @ rmat  # ray origins in the robot's frame
+        axis = d.site_xmat[sens].reshape(-1, 3, 3)[:, :, 2] @ rmat  # ray directions
+        zr = float(d.xpos[root][2]) - 1e-3
+        sd, cd = math.sin(math.radians(cls.TILT_DEG)), math.cos(math.radians(cls.TILT_DEG))
+        h = zr - z0 + off[:, 2] * cd - np.hypot(off[:, 0], off[:, 1]) * sd  # lowest origin
+        dz = axis[:, 2] * cd - np.hypot(axis[:, 0], axis[:, 1]) * sd  # steepest descent
+        if (h <= 0).any() or ((dz < 0) & (h <= -dz * PROX_RANGE * 1.01)).any():
+            return None
+        far = [PROX_RANGE * (1 + 1e-9), PROX_RANGE * 1.5, 1.0, 1e3]
+        n = episode.sensors.n_rays
+        rng = np.random.default_rng(0)
+        gain, offset = rng.uniform(0.5, 2.0, (1, 8)), rng.uniform(0.0, 80.0, (1, 8))
+        ir = episode.ir
+        for gg, oo in ((None, None), (gain, offset)):
+            none = ir.readings(np.full((1, n), -1.0), gg, oo)
+            if not all(np.array_equal(none, ir.readings(np.full((1, n), x), gg, oo))
+                       for x in far):
+                return None
+        radius = float(np.hypot(off[:, 0], off[:, 1]).max()) + float(np.abs(off).max()) * sd
+        grid = SafeGrid(spec, model, root, reach=radius + PROX_RANGE)
+        return cls(grid, zr, (1.0 - cd) / 2.0)
+
+    def clear(self, x: float, y: float, z: float, qx: float, qy: float) -> bool:
+        """No ray of a robot whose root is at (x, y, z) with quaternion x, y parts qx, qy can
+        hit anything within PROX_RANGE (n_z = 1 - 2 (qx^2 + qy^2) is the tilt's cosine)."""
+        return z >= self.zmin and qx * qx + qy * qy <= self.q2max and self.grid.safe(x, y)
 
 
 class _Slot:
@@ -246,18 +308,51 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._grid = SafeGrid(spec, self.model, self._robot_root())
         # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
         self._floor_first = not ep.obstacle_flags[0]
-        # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old, no
-        # light (whose reward needs this step's kinematics), >= 2 physics steps per control step
-        self._lagged = (self._latency >= 1 and not self.sense_light and ep.substeps >= 2)
+        # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old and
+        # >= 2 physics steps per control step; light is sensed there when the lines of sight to
+        # the lamps can be cast on one shared MjData (`_light_setup`)
+        self._lagged = (self._latency >= 1 and ep.substeps >= 2
+                        and (not self.sense_light or self._light_setup()))
         # the lagged order steps the robots' state rows through one mujoco.batch.Batch when
         # BATCH_MIN or more episodes run (`_step_lagged`), else each robot's MjData in a
         # Python loop (`_step_lagged_loop`); False: always the loop
         self._batched = True
+        # the IR casts skipped where they cannot hit anything (lagged order: `RayCull`)
+        self._cull = RayCull.make(spec, self.model, ep, self._robot_root()) if self._lagged \
+            else None
+        self.culled = 0  # robot-steps whose IR casts were skipped (the bench reports them)
         self._bt: mujoco.batch.Batch | None = None
         self._in_batch = False  # the active episodes' states are in the batch's rows
         self._fresh: list[int] = []  # slots loaded since the last step (state in their MjData)
+        rs, rx = ep.sensors._site_rows, ep.sensors._xmat_rows
+        self._site_shape, self._xmat_shape = (rs.stop - rs.start, 3), (rx.stop - rx.start, 9)
         self._resize(0, 2)
         self.free.append(self._new_slot())
+
+    def _light_setup(self) -> bool:
+        """Light sensing for the lagged order, if it can be exact: the lines of sight to the
+        lamps see geom group 0 only, so when every such geom is static (welded to the world)
+        one MjData holds their poses for every robot (`_ray_data`), and the lamps' positions
+        of every control step are tabled (`_lamp_xpos`, from the same kinematics the robots'
+        MjData compute). False (the split order) if a group-0 geom can move."""
+        m = self.model
+        group0 = np.flatnonzero(m.geom_group == 0)
+        if (m.body_weldid[m.geom_bodyid[group0]] != 0).any():
+            return False
+        ep = self.episode
+        self._ray_data = d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        rows = ep.sensors._lamp_rows
+        if ep.lamp_mocap >= 0:
+            table = []
+            for t in range(self.spec.steps + 1):
+                d.mocap_pos[ep.lamp_mocap] = ep.lamp_position(t)
+                mujoco.mj_kinematics(m, d)
+                table.append(d.xpos[rows].copy())
+            self._lamp_xpos = np.stack(table)
+        else:
+            self._lamp_xpos = d.xpos[rows].copy()[None]
+        return True
 
     def _batch_rows(self, rows: int) -> None:
         """A Batch of at least `rows` simulations (one thread: a worker process is one core),
@@ -280,6 +375,8 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._bsensor = b.bind("sensordata")[:, self.episode.sensors._ray_slice]
         lamp = self.episode.lamp_mocap
         self._bmocap = b.bind("mocap_pos")[:, lamp] if lamp >= 0 else None
+        if self.sense_light:  # the kinematics light sensing reads (copied after each call)
+            self._bsites, self._bxmat = b.bind("site_xpos"), b.bind("site_xmat")
         self._bflags = b.expand("opt.disableflags")  # sensors on for the sensing substep
         self._bflag_on = int(self._sensing.opt.disableflags)
         self._bflag_off = int(self.model.opt.disableflags)
@@ -340,6 +437,11 @@ class Lockstep(SplitOrder, LaggedOrder):
             "_hprox": np.zeros((rows, self._latency + 1, N_SENSORS)),
             "_hlight": np.full((rows, self._latency + 1, N_SENSORS), LIGHT_DARK),
             "_cmd": np.zeros((rows, 2)),  # wheel commands of the last step (motion noise in)
+            # the lagged order's light sensing: each row's sites and site frames at p(t), and
+            # the motor signals of step t - 1, whose light reward waits for p(t)'s readings
+            "_lsites": np.zeros((rows, *self._site_shape)),
+            "_lxmat": np.zeros((rows, *self._xmat_shape)),
+            "_mprev": np.zeros((rows, 2)),
             # the obstacle fitness variants' motor signals of the last W steps (window_mean)
             "_ring": np.zeros((rows, self._ofit.window if self._ofit.windowed else 1, 2)),
         }
@@ -630,12 +732,12 @@ class Lockstep(SplitOrder, LaggedOrder):
         return out
 
     def _record(self, s: _Slot, i: int, motors: np.ndarray, reward: float,
-                prox: bool = True) -> None:
+                prox: bool = True, light: np.ndarray | None = None) -> None:
         ep, d, rec = self.episode, s.data, s.rec
         rec["pose"].append(ep.pose(d))
         if prox:
             rec["proximity"].append(self._prox[i].copy())
-        rec["light"].append(self._light[i].copy())
+        rec["light"].append(self._light[i].copy() if light is None else light)
         rec["motors"].append(motors.copy())
         rec["reward"].append(reward)
         rec["lamps"].append(ep.lamp_positions(d))

@@ -13,6 +13,7 @@ import numpy as np
 from mujoco.batch import SimulationError
 from mujoco.batch import _ids as _batch_ids
 
+from ..episode import step_reward
 from ._cfuncs import _concat
 from .results import RolloutResult, log
 
@@ -82,6 +83,9 @@ class LaggedOrder:
         term = self.spec.terminate_on_collision
         tc = self._common_t()
         ended: list[int] = []
+        light, lsites, lxmat = self.sense_light, self._lsites, self._lxmat
+        cull = self._cull
+        culled: list[int] = []
         loop = self._loop
         if loop is None:
             self._loop = loop = [(i, slots[i], slots[i].data, slots[i].cmv, slots[i].wmv,
@@ -101,13 +105,20 @@ class LaggedOrder:
             if tracing:
                 cmd[i] = v0, v1
             c[0], c[1] = v0, v1
+            sense = ms
+            if cull is not None and cull.clear(q[xa], q[xa + 1], q[xa + 2], q[xa + 4], q[xa + 5]):
+                sense = m  # nothing within IR range: no casts (every ray reads "no hit")
+                culled.append(i)
             try:
-                step(ms, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
+                step(sense, d, 1)  # mj_step1 at p(t) with the casts, then mj_step2
             except mujoco.FatalError as exc:
                 log.warning("MuJoCo error in a rollout: %s", exc)
                 s.failed = True
                 ended.append(i)
                 continue
+            if light:  # p(t)'s kinematics, for its light readings
+                lsites[i] = s.sites
+                lxmat[i] = s.xmat
             if w[3] or w[4]:  # p(t) was bad: the split order found it ending step t - 1
                 s.failed, s.fail_at = True, tl[i]
                 ended.append(i)
@@ -147,6 +158,9 @@ class LaggedOrder:
         t = self._t  # (still this step's t: it advances below)
         # the readings of p(t), from the casts of this step's first mj_step1
         _concat(self._ray_views, out=self._rays.reshape(-1))
+        if culled:
+            self._rays[culled] = -1.0
+            self.culled += len(culled)
         reward = self._read_and_score(ep, act, t, tc, motors, ended)
         if self._tracing:
             for i in act:
@@ -154,7 +168,7 @@ class LaggedOrder:
                 if s.rec is not None:
                     if tl[i]:  # p(0)'s readings came with the reset
                         s.rec["proximity"].append(self._prox[i].copy())
-                    self._record(s, i, motors[i], reward[i], prox=False)
+                    self._record_lagged(s, i, motors[i], reward[i], tl[i])
         if not ended:
             return []
         # an episode that ends gets the split order's last, sensing mj_step1 at its new pose
@@ -201,7 +215,12 @@ class LaggedOrder:
         smv, wmv = self._bsmv, self._bwmv
         warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
         ended: list[int] = []
-        for i, _s, kc, _, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
+        cull = self._cull
+        culled: list[int] = []
+        for i, _s, kc, kq, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
+            if cull is not None and cull.clear(smv[kq], smv[kq + 1], smv[kq + 2], smv[kq + 4],
+                                               smv[kq + 5]):
+                culled.append(i)  # nothing within IR range at p(t): no casts (`RayCull`)
             v0, v1 = sl[i]
             if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
                 self._fail_row(i)
@@ -222,11 +241,20 @@ class LaggedOrder:
         flags = self._bflags
         skip: set[int] = set()  # rows that take no further physics this step
         flags.fill(self._bflag_on)
+        if culled:
+            flags[culled] = self._bflag_off
         try:
             self._bstep(ids, 1)  # mj_step1 at p(t) with the casts, then mj_step2
         except SimulationError as exc:
             skip.update(self._batch_failed(exc, ended))
         _copyto(self._rays, self._bsensor[:len(sl)])  # the rays of p(t)
+        if culled:
+            self._rays[culled] = -1.0  # (their sensordata was not computed)
+            self.culled += len(culled)
+        if self.sense_light:  # and the kinematics its light readings need
+            rs, rx = ep.sensors._site_rows, ep.sensors._xmat_rows
+            _copyto(self._lsites, self._bsites[:len(sl), rs])
+            _copyto(self._lxmat, self._bxmat[:len(sl), rx])
         flags.fill(self._bflag_off)
         if more > 1:
             rows = ids if not skip else _rows([i for i in act if i not in skip])
@@ -283,14 +311,14 @@ class LaggedOrder:
             for i in act:
                 s = slots[i]
                 if s.rec is not None:
-                    if self._lamp_table:  # a moving lamp: its xpos, as after the step
-                        self._pull(i, s)
+                    if self._lamp_table or self.sense_light:  # the lamps' xpos (a moving
+                        self._pull(i, s)  # lamp) and the light sensors' poses after the step
                         mujoco.mj_kinematics(m, s.data)
                     else:  # the pose and odometry are read from qpos; static lamps' xpos
                         s.data.qpos[:] = self._bqpos[i]  # are those of the reset
                     if tl[i]:  # p(0)'s readings came with the reset
                         s.rec["proximity"].append(self._prox[i].copy())
-                    self._record(s, i, motors[i], reward[i], prox=False)
+                    self._record_lagged(s, i, motors[i], reward[i], tl[i], kinematics=False)
         if not ended:
             return []
         # an episode that ends gets the split order's last, sensing mj_step1 at its new pose,
@@ -341,12 +369,74 @@ class LaggedOrder:
             self._hprox[:, tc % (self._latency + 1)] = self._prox
         else:
             self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
+        light_reward = None
+        if self.sense_light:
+            self._read_light(act, t, tc)
+            if ep.light_task:  # step t - 1's reward, which needs p(t)'s light readings
+                light_reward = step_reward(True, ep.weights, self._mprev, self._light)
+                light_reward[t == 0] = 0.0  # (no step before the first)
+                self._mprev[:] = motors
         self._t += self._on  # idle slots stay at t = 0
         self._clock += 1
         ended += self._deadline.pop(self._clock, ())
+        if light_reward is not None:
+            self._fitness += light_reward
+            return light_reward
         reward = self._obstacle_reward(motors, self._prox)  # the casts of p(t - 1), see above
         self._fitness += reward
         return reward
+
+    def _read_light(self: Lockstep, act: list[int], t: np.ndarray, tc: int | None) -> None:
+        """The light readings of p(t) of the rows `act` from the kinematics of this step's
+        first mj_step1 (`_lsites`, `_lxmat`), the lamps where step t - 1 put them (the
+        composer reads p(t) after step t - 1's act) and the lines of sight cast on the shared
+        static MjData; into the history the networks read, as the proximity readings."""
+        ep = self.episode
+        ta = t[act]
+        lamp = self._lamp_xpos[np.maximum(ta - 1, 0)] if len(self._lamp_xpos) > 1 else \
+            np.broadcast_to(self._lamp_xpos, (len(act), *self._lamp_xpos.shape[1:]))
+        gain = None
+        if self.noise:
+            if len(self._seeds) == 1:
+                lgain = self._tables[next(iter(self._seeds))][3]
+                gain = None if lgain is None else lgain[ta]
+            else:
+                slots = self.slots
+                gain = np.stack([self._tables[slots[i].job.seed][3][ti]
+                                 for i, ti in zip(act, ta.tolist(), strict=True)])
+        self._light[act] = ep.sensors.light_batch([self._ray_data] * len(act), self._lsites[act],
+                                                  self._lxmat[act], lamp, gain)
+        if self._latency == 1:
+            pass  # the next network reads self._light itself (`_observed`)
+        elif tc is not None:
+            self._hlight[:, tc % (self._latency + 1)] = self._light
+        else:
+            self._hlight[np.arange(len(self.slots)), t % (self._latency + 1)] = self._light
+
+    def _light_after(self: Lockstep, s: _Slot, tn: int) -> np.ndarray:
+        """(8,) light readings of slot `s`'s MjData at its current kinematics, with the light
+        noise of step index `tn` (an ending episode's last pose, a trace's)."""
+        gain = None
+        if self.noise:
+            lgain = self._tables[s.job.seed][3]
+            gain = None if lgain is None else lgain[tn][None]
+        return self.episode.sensors.light_batch([s.data], s.sites[None], s.xmat[None],
+                                                s.lamps[None], gain)[0]
+
+    def _record_lagged(self: Lockstep, s: _Slot, i: int, motors: np.ndarray, reward: float,
+                       t: int, kinematics: bool = True) -> None:
+        """A trace's step t in the lagged order: with light sensed, its readings after the
+        step (and the light task's reward of the step) are computed now on the slot's own
+        MjData, at the kinematics of p(t + 1) (the fitness gets them a step later)."""
+        if not self.sense_light:
+            self._record(s, i, motors, reward, prox=False)
+            return
+        if kinematics:
+            mujoco.mj_kinematics(self.model, s.data)
+        light = self._light_after(s, t + 1)
+        if self.episode.light_task:
+            reward = float(step_reward(True, self.episode.weights, motors, light))
+        self._record(s, i, motors, reward, prox=False, light=light)
 
     def _last_sensing(self: Lockstep, ep: Episode, i: int, s: _Slot, ms: mujoco.MjModel
                       ) -> None:
@@ -361,7 +451,11 @@ class LaggedOrder:
         w = s.wmv
         if w[3] or w[4] or w[5]:
             s.failed = True
-        elif s.rec is not None:
+            return
+        if ep.light_task and self.sense_light:  # the last step's reward: p(T)'s light
+            light = self._light_after(s, int(self._t[i]))
+            self._fitness[i] += step_reward(True, ep.weights, self._mprev[i], light)
+        if s.rec is not None:
             tn = int(self._t[i])
             _, gain, offset, _ = self._tables[s.job.seed]
             r = s.rays[None]
