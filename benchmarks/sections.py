@@ -54,7 +54,7 @@ def main(argv: list[str]) -> int:
         for name in names:
             setattr(cls, name, timed(getattr(cls, name), name))
     engine.run(pop[:4], 0)  # warm-up
-    recorded = bench.record_controls(spec, engine.model, pop, 0)
+    recorded, _ = bench.record_controls(spec, engine.model, pop, 0)
     sensing = bench.sensing_model(engine.model)
     n_limit = sum(len(r.ctrl) for r in recorded)
     for rep in range(reps):

@@ -1,19 +1,20 @@
-"""`python -m ens3_mj.bench [quick=true]`: the evaluator against the same work in C.
+"""`python -m ens3_mj.bench [quick=true] [task=both]`: the evaluator against the same work in C.
 
-Everything runs on the obstacle world (the defaults) with one realistic population and one
-seed, measured side by side in one process (each figure the median of `reps` interleaved
-repetitions, so a neighbour's load hits all of them alike):
+Each task's world (obstacle, then light; `task=` picks one) is measured at its defaults with
+one realistic population and one seed, side by side in one process (each figure the median
+of `reps` interleaved repetitions, so a neighbour's load hits all of them alike):
 
-  population    ens3_mj/_bench/population.json: genomes from the generations of a real
-                evolution run in the current world (the file's `made_by` gives the command)
+  population    ens3_mj/_bench/population.json (obstacle), population_light.json (light):
+                genomes from the generations of a real evolution run in that world (the
+                file's `made_by` gives the command)
   limit         the same work in C: the wheel commands the evaluator sent in these very
                 episodes, replayed open loop with `mujoco.rollout` from the same start states:
-                the mean of a physics-only replay and one that casts the 40 rangefinders in
-                every physics step (`sensing_model`), i.e. 2 physics steps and one set of
-                casts per control step, the evaluator's C work; the replay reproduces the
-                evaluator's poses bit for bit (checked every run). On 1 thread and on
-                `workers` threads
-  composer      the `ens3_mj.load("obstacle")` Environment loop with the same networks
+                a physics-only replay plus the 40 rangefinder casts of the control steps where
+                the evaluator cast them (it skips them where nothing is in range, `RayCull`),
+                costed from a replay that casts in every physics step (`sensing_model`): the
+                evaluator's C work; the replay reproduces the evaluator's poses bit for bit
+                (checked every run). On 1 thread and on `workers` threads
+  composer      the `ens3_mj.load(task)` Environment loop with the same networks
   evaluator     `LocalEvaluator` (1 worker, in process) and `PoolEvaluator` (`workers`)
   many starts   one genome from 8 starts with traces (the analysis and reproduce path):
                 `Rollout.run` one start after another against `Rollout.run_starts`
@@ -23,8 +24,8 @@ of the repetitions' ratios: each repetition times the two one after the other). 
 control steps per second, the ratios, the peak memory per worker, an estimate of a paper-scale
 obstacle run (200 generations x 50 x 5000 steps) and, without quick=true, the wall time of one
 such run (`python -m ens3_mj.evolve task=obstacle`, skip it with paper=false), then the CPU
-model and the free parallelism. The last line is
-`ratios: evaluator/limit=R scaling=S vs_composer=C`.
+model and the free parallelism. The last lines are
+one line per task, `ratios TASK: evaluator/limit=R scaling=S vs_composer=C`.
 
     python -m ens3_mj.bench quick=true          # about a minute
     python -m ens3_mj.bench paper=false         # a few minutes
@@ -71,6 +72,8 @@ PAPER = {"generations": 200, "population": 50, "steps": 5000}
 
 KEYS = (
     Key("quick", bool, False, "a small version (about a minute): fewer steps and repetitions"),
+    Key("task", str, "both", "the world(s) measured: obstacle, light or both",
+        choices=("both", "obstacle", "light")),
     Key("paper", bool, True, "also time one paper-scale evolve run (not with quick=true)"),
     Key("population", int, 50, "genomes taken from the bench population", lo=1),
     Key("steps", int, None, "control steps per episode", lo=0, shown="5000, quick: 1000"),
@@ -99,14 +102,19 @@ def parse(argv: list[str]) -> dict:
 
 
 POPULATION = Path(__file__).parent / "_bench" / "population.json"
+#: the shipped population of each task (genomes of a real evolution run in that world)
+POPULATIONS = {"obstacle": POPULATION,
+               "light": Path(__file__).parent / "_bench" / "population_light.json"}
+TASKS = tuple(POPULATIONS)
 
 
-def bench_population(n: int | None = None) -> tuple[list[Genome], str]:
-    """The shipped population (ens3_mj/_bench/population.json: genomes of a real evolution run
-    in the current world; its `made_by` says how it was made), the first `n` of it (all when
-    None or more), and that description."""
-    doc = json.loads(POPULATION.read_text())
-    genomes = [Genome.from_dict(g, where=f"{POPULATION.name} genome {k}")
+def bench_population(n: int | None = None, task: str = "obstacle") -> tuple[list[Genome], str]:
+    """The shipped population of `task` (ens3_mj/_bench/population*.json: genomes of a real
+    evolution run in that world; its `made_by` says how it was made), the first `n` of it (all
+    when None or more), and that description."""
+    path = POPULATIONS[task]
+    doc = json.loads(path.read_text())
+    genomes = [Genome.from_dict(g, where=f"{path.name} genome {k}")
                for k, g in enumerate(doc["genomes"])]
     return genomes[:n] if n else genomes, doc["made_by"]
 
@@ -139,12 +147,15 @@ def sensing_model(model: mujoco.MjModel) -> mujoco.MjModel:
 
 
 def limit_time(model: mujoco.MjModel, sensing: mujoco.MjModel, episodes: list[Recorded],
-               substeps: int, threads: int = 1, clock=time.perf_counter) -> float:
-    """Seconds of the same work in C: (physics-only replay + replay casting every physics
-    step) / 2."""
+               substeps: int, threads: int = 1, clock=time.perf_counter,
+               cast: float = 1.0) -> float:
+    """Seconds of the same work in C: the physics-only replay plus the share `cast` of the
+    control steps' sets of casts (the evaluator skips the others: `RayCull`), a set being
+    1/substeps of what the replay casting in every physics step adds; with 2 physics steps
+    per control step and every set cast, (physics-only + casting) / 2."""
     t_physics, _ = replay(model, episodes, substeps, threads, clock)
     t_sensing, _ = replay(sensing, episodes, substeps, threads, clock)
-    return 0.5 * (t_physics + t_sensing)
+    return t_physics + cast * (t_sensing - t_physics) / substeps
 
 
 @dataclass
@@ -168,10 +179,12 @@ class Recorded:
 
 
 def record_controls(spec: TaskSpec, model: mujoco.MjModel, genomes: list[Genome], seed: int
-                    ) -> list[Recorded]:
-    """Run the evaluator with traces (untimed) and keep what an open-loop replay needs."""
+                    ) -> tuple[list[Recorded], float]:
+    """Run the evaluator with traces (untimed) and keep what an open-loop replay needs; and
+    the share of its control steps that cast the IR rays (the others were culled)."""
     engine = Lockstep(spec, model=model)
     results = engine.run(genomes, seed, trace=True)
+    cast = 1.0 - engine.culled / max(1, sum(r.steps for r in results))
     ep = engine.episode
     d = mujoco.MjData(model)
     out = []
@@ -180,7 +193,7 @@ def record_controls(spec: TaskSpec, model: mujoco.MjModel, genomes: list[Genome]
         ep.start(d, r.start_pose)  # the evaluator's start: reset, pose, mj_forward
         out.append(Recorded(d.qpos.copy(), d.qacc_warmstart.copy(), r.trace["wheel_ctrl"],
                             r.trace))
-    return out
+    return out, cast
 
 
 def _replay_one(r: mj_rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjData,
@@ -236,12 +249,12 @@ def replay_poses(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
 
 
 def composer_rate(task_overrides: list[str], genomes: list[Genome], seed: int,
-                  budget: int) -> float:
+                  budget: int, task: str = "obstacle") -> float:
     """Control steps/s of the dm_control Environment loop with the networks, up to `budget`
     control steps in all (long episodes are cut there: the rate per step is what counts)."""
     import ens3_mj
 
-    env = ens3_mj.load("obstacle", seed=seed, overrides=task_overrides)
+    env = ens3_mj.load(task, seed=seed, overrides=task_overrides)
     spec = env.task.spec
     steps, wall = 0, 0.0
     for g in genomes:
@@ -343,9 +356,7 @@ def paper_run(workers: int) -> tuple[float, str]:
 
 def main(argv: list[str]) -> int:
     o = parse(argv)
-    overrides = [f"steps={o['steps']}"]
-    spec = load_spec("obstacle", overrides)
-    workers, seed, reps = o["workers"], o["seed"], o["reps"]
+    workers = o["workers"]
     cpu = cpu_model()
     print(f"machine: {cpu}, {os.cpu_count()} cores; python {platform.python_version()}, "
           f"mujoco {mujoco.__version__}, numpy {np.__version__}; load average "
@@ -353,16 +364,36 @@ def main(argv: list[str]) -> int:
     probe = free_parallelism(workers) if workers > 1 else 1.0
     print(f"free parallelism now: {probe:.2f} of {workers} cores (the same loop in {workers} "
           "processes at once against one; < the core count means a neighbour is busy)")
-    pop, made_by = bench_population(o["population"])
-    print(f"world: obstacle (defaults), population {len(pop)} from {POPULATION.name} ({made_by}), "
-          f"steps {o['steps']}, seed {seed}, {spec.substeps} physics steps per control step, "
-          f"{reps} repetition(s), {workers} workers")
+    tasks = TASKS if o["task"] == "both" else (o["task"],)
+    ratios = {}
+    for task in tasks:
+        ratios[task] = bench_task(task, o)
+    probe_end = free_parallelism(workers) if workers > 1 else 1.0
+    print(f"cpu: {cpu}; free parallelism {probe:.2f} before, {probe_end:.2f} after (of "
+          f"{workers}); load average {os.getloadavg()[0]:.2f}")
+    for task, (per_core, scaling, vs_composer) in ratios.items():
+        print(f"ratios {task}: evaluator/limit={per_core:.2f} scaling={scaling:.2f} "
+              f"vs_composer={vs_composer:.1f}")
+    return 0
+
+
+def bench_task(task: str, o: dict) -> tuple[float, float, float]:
+    """Every figure of one task's world, printed as one block; returns (evaluator/limit,
+    scaling, evaluator/composer)."""
+    overrides = [f"steps={o['steps']}"]
+    spec = load_spec(task, overrides)
+    workers, seed, reps = o["workers"], o["seed"], o["reps"]
+    pop, made_by = bench_population(o["population"], task)
+    print(f"\n== world: {task} (defaults), population {len(pop)} from "
+          f"{POPULATIONS[task].name} ({made_by}), steps {o['steps']}, seed {seed}, "
+          f"{spec.substeps} physics steps per control step, {reps} repetition(s), {workers} "
+          "workers")
     local = LocalEvaluator(spec)
     pool = PoolEvaluator(spec, workers) if workers > 1 else None
     model = local.engine.model
     # the same work in C: the evaluator's own wheel commands of these episodes, replayed open
     # loop with the same rangefinder casts per control step
-    recorded = record_controls(spec, model, pop, seed)
+    recorded, cast = record_controls(spec, model, pop, seed)
     sensing = sensing_model(model)
     _, replayed = replay(sensing, recorded, spec.substeps, 1)
     same_work = all(np.array_equal(replay_poses(sensing, st[0, spec.substeps - 1::spec.substeps]),
@@ -391,16 +422,19 @@ def main(argv: list[str]) -> int:
             ref = [r.fitness for r in res1]
         identical &= [r.fitness for r in res1] == ref
         rates["limit1"].append(control_steps / limit_time(model, sensing, recorded,
-                                                          spec.substeps, 1, time.thread_time))
+                                                          spec.substeps, 1, time.thread_time,
+                                                          cast))
         rates["limit1_wall"].append(control_steps / limit_time(model, sensing, recorded,
-                                                               spec.substeps, 1))
+                                                               spec.substeps, 1, cast=cast))
         if pool is not None:
             rn, resn, _ = evaluator_rate(pool, pop, seed)
             rates["evalN"].append(rn)
             identical &= [r.fitness for r in resn] == ref
             rates["limitN"].append(control_steps / limit_time(model, sensing, recorded,
-                                                              spec.substeps, workers))
-        rates["composer"].append(composer_rate(overrides, pop, seed, o["composer_steps"]))
+                                                              spec.substeps, workers,
+                                                              cast=cast))
+        rates["composer"].append(composer_rate(overrides, pop, seed, o["composer_steps"],
+                                               task))
         s1, sb, same = starts_rates(spec, model, pop[-1], start_seeds)
         rates["starts1"].append(s1)
         rates["startsB"].append(sb)
@@ -423,8 +457,10 @@ def main(argv: list[str]) -> int:
           f"of {len(lengths)} ended at a collision; both wheels at 0 in {still:.0%} of the "
           "control steps")
     print(f"same work: the open-loop C replay of the evaluator's wheel commands (mujoco.rollout;"
-          f" limit = 2 physics steps + 1 set of the 40 casts per control step) reproduces its "
-          f"poses bit for bit: {same_work}")
+          f" limit = {spec.substeps} physics steps + the 40 casts in the {cast:.1%} of the "
+          f"control steps where the evaluator casts them) reproduces its poses bit for bit: "
+          f"{same_work}" + ("; the lines of sight to the lamps (one mj_ray per lamp and step) "
+                            "are evaluator work outside the limit" if spec.uses_light else ""))
     print(f"{'':34s}{'control steps/s':>16s}{'us/step':>10s}")
     rows = [("limit: same work in C, 1 thread*", "limit1"),
             (f"limit: same work in C, {workers} thr", "limitN"),
@@ -451,7 +487,6 @@ def main(argv: list[str]) -> int:
           f" wall {med['eval1_wall'] / med['limit1_wall']:.2f}), {workers} workers / "
           f"{workers} threads {med['evalN'] / med['limitN']:.2f} (target >= 0.85)")
     scaling = med["evalN"] / med["eval1_wall"]
-    probe_end = free_parallelism(workers) if workers > 1 else 1.0
     print(f"scaling on {workers} workers (wall clock): {scaling:.2f}x (target >= 1.8x); limit "
           f"scales {med['limitN'] / med['limit1_wall']:.2f}x; 1 worker in wall time "
           f"{med['eval1_wall']:.0f} control steps/s")
@@ -466,20 +501,16 @@ def main(argv: list[str]) -> int:
           + (", ".join(f"{m:.0f}" for m in mem_workers) or "-") + " MiB")
     total = PAPER["generations"] * PAPER["population"] * PAPER["steps"]
     frac = control_steps / (len(pop) * o["steps"])
-    print(f"paper-scale obstacle run ({PAPER['generations']} generations x "
+    print(f"paper-scale {task} run ({PAPER['generations']} generations x "
           f"{PAPER['population']} x {PAPER['steps']} steps = {total / 1e6:.0f}M steps at most): "
           f"estimate {total / med['evalN'] / 60:.1f} min if every episode ran to the end, "
           f"{total * frac / med['evalN'] / 60:.1f} min at this population's "
-          f"{frac:.0%} (target <= 15 min)")
-    if not o["quick"] and o["paper"]:
+          f"{frac:.0%}" + (" (target <= 15 min)" if task == "obstacle" else ""))
+    if not o["quick"] and o["paper"] and task == "obstacle":
         wall, where = paper_run(workers)
         print(f"paper-scale obstacle run measured: {wall / 60:.1f} min on {workers} workers "
               f"({where})")
-    print(f"cpu: {cpu}; free parallelism {probe:.2f} before, {probe_end:.2f} after (of "
-          f"{workers}); load average {os.getloadavg()[0]:.2f}")
-    print(f"ratios: evaluator/limit={per_core:.2f} scaling={scaling:.2f} "
-          f"vs_composer={vs_composer:.1f}")
-    return 0
+    return per_core, scaling, vs_composer
 
 
 if __name__ == "__main__":
