@@ -135,6 +135,10 @@ def _compose_file(path: Path, overrides: list[str] | None) -> DictConfig:
     return cfg
 
 
+#: override keys that need no default in the task files (`_compose_in`)
+ADDABLE = ("fitness.function",)
+
+
 def _compose_in(folder: Path, task: str, overrides: list[str] | None) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
@@ -143,10 +147,13 @@ def _compose_in(folder: Path, task: str, overrides: list[str] | None) -> DictCon
     from omegaconf.errors import OmegaConfBaseException
 
     check_overrides(list(overrides or []))
+    # keys a task file may lack: added if missing (Hydra's ++), so that a run without them
+    # keeps its config.yaml (and fingerprint) as before
+    overrides = [f"++{o}" if o.split("=", 1)[0] in ADDABLE else o for o in overrides or []]
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(folder), version_base=None):
-            cfg = hydra_compose(config_name=task, overrides=list(overrides or []))
+            cfg = hydra_compose(config_name=task, overrides=overrides)
     except RecursionError:
         raise UserError("an override is nested too deeply; simplify it") from None
     except (HydraException, OmegaConfBaseException) as exc:
@@ -249,8 +256,9 @@ class TaskSpec:
                 terminate_on_collision=bool(c.get("terminate_on_collision", False)),
                 robot=robot,
                 arena=dict(c["arena"]),
-                fitness={k: (str(v) if k == "variant" else float(v))
-                         for k, v in (c.get("fitness") or {}).items()},
+                fitness={k: (str(v) if k in ("variant", "function") else float(v))
+                         for k, v in (c.get("fitness") or {}).items()
+                         if not (k == "function" and v is None)},
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise UserError(f"task config is incomplete or malformed ({_one_line(exc)}); "
@@ -295,6 +303,15 @@ class TaskSpec:
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
         check_fitness_keys(self.experiment, self.fitness)
+        if self.fitness.get("function"):
+            from .fitness import load_function
+
+            load_function(str(self.fitness["function"]))  # one line if it does not resolve
+
+    @property
+    def fitness_function(self) -> str | None:
+        """The user's per-step fitness (`fitness.function: module:name`), or None."""
+        return str(self.fitness["function"]) if self.fitness.get("function") else None
 
 
 def validate_robot_world(robot: dict[str, Any]) -> None:
@@ -518,8 +535,8 @@ def _inputs(key: str, v: Any) -> None:
 
 
 #: The fitness keys of each experiment: F2's weights (light), F1's variants (obstacle).
-FITNESS_KEYS = {"light": ("alpha", "beta", "gamma", "forward_only"),
-                "obstacle": ("variant", "beta", "window")}
+FITNESS_KEYS = {"light": ("alpha", "beta", "gamma", "forward_only", "function"),
+                "obstacle": ("variant", "beta", "window", "function")}
 
 
 def _fitness(key: str, v: Any) -> None:
@@ -527,7 +544,7 @@ def _fitness(key: str, v: Any) -> None:
 
     weights: dict[str, Rule | Callable[[str, Any], None]] = {
         n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}
-    _fields(key, v, {**weights, "forward_only": Rule("bool"),
+    _fields(key, v, {**weights, "forward_only": Rule("bool"), "function": Rule("str", null=True),
                      "variant": Rule("choice", choices=OBSTACLE_FITNESS),
                      "window": Rule("int", 1, 1000, hint="control steps")}, ())
 

@@ -38,6 +38,7 @@ from .arenas import sample_start_pose
 from .config import TaskSpec
 from .robot import PULSES_PER_M, SPEED_PERIOD
 from .sensors import (
+    LIGHT_DARK,
     PROX_MAX,
     DataViews,
     IrModel,
@@ -255,6 +256,12 @@ class Episode:
         self.light_task = spec.experiment == "light"
         self.obstacle_fitness = ObstacleFitness.of(spec)
         self._ring = np.zeros((self.obstacle_fitness.window, 2))  # see window_mean
+        # the user's per-step fitness (fitness.function), replacing the built-in term
+        self.user_fitness = None
+        if spec.fitness_function:
+            from .fitness import load_function
+
+            self.user_fitness = load_function(spec.fitness_function)
         self.rest_z = rest_height(spec, model, self.qpos_adr)
         self._motor_noise: np.ndarray | None = None
         self._history: deque = deque(maxlen=self.latency + 1)
@@ -388,7 +395,9 @@ class Episode:
         self._history.append((self.proximity, self.light))
         self.collided = self.collided or self._collision(data)
         f = self.obstacle_fitness
-        if self.light_task or not f.windowed:
+        if self.user_fitness is not None:
+            self.reward = float(self.user_step(data)[0])
+        elif self.light_task or not f.windowed:
             self.reward = float(step_reward(self.light_task, self.weights, self.motors,
                                             self.light))
         else:
@@ -396,6 +405,21 @@ class Episode:
             mean = window_mean(self._ring[None], np.array([min(self.t, f.window)]))[0]
             self.reward = float(obstacle_reward(f, self.motors, mean, before))
         self.fitness += self.reward
+
+    def user_step(self, data: mujoco.MjData) -> np.ndarray:
+        """This step's value of the user's fitness function (a batch of one)."""
+        from .fitness import Step, check, lamp_distance
+
+        x, y, yaw = self.pose(data)
+        pose = np.array([[x, y, yaw]])
+        # light readings when the task senses light (its inputs), else the dark value
+        light = self.light if self.spec.uses_light else np.full(8, LIGHT_DARK)
+        step = Step(motors=self.motors[None], proximity=self.proximity[None],
+                    light=np.asarray(light, dtype=float)[None],
+                    collided=np.array([self.collided]), pose=pose,
+                    lamp_distance=lamp_distance(pose[:, :2], self.lamp_positions(data)[None]),
+                    t=np.array([self.t]))
+        return check(self.spec.fitness_function, self.user_fitness, step)
 
     def done(self) -> bool:
         return self.t >= self.spec.steps or (self.spec.terminate_on_collision and self.collided)

@@ -194,11 +194,14 @@ class SensorSuite:
         return not 0.0 <= hit < length
 
     def light_batch(self, datas: list[mujoco.MjData], sites: np.ndarray, xmat: np.ndarray,
-                    lamps: np.ndarray, gain: np.ndarray | None) -> np.ndarray:
+                    lamps: np.ndarray, gain: np.ndarray | None,
+                    clear: np.ndarray | None = None) -> np.ndarray:
         """(B, 8) light readings of B robots from their gathered `DataViews` rows.
 
         `sites` (B, n, 3) stacks `DataViews.sites`, `xmat` (B, 8, 9) `DataViews.xmat`, `lamps`
-        (B, m, 3) `DataViews.lamps`; `gain` is (B, 8) from `light_noise`, or None.
+        (B, m, 3) `DataViews.lamps`; `gain` is (B, 8) from `light_noise`, or None. `clear`
+        (B,) marks rows whose lines of sight the caller knows are free (no ray is cast for
+        them: what the cast would say, see `Lockstep._los_box`).
         """
         n = len(datas)
         if not len(self.lamps):
@@ -213,9 +216,11 @@ class SensorSuite:
         unit = los / los_len[..., None]
         ll = los_len.tolist()
         ray, m, body, hit = mujoco.mj_ray, self.model, self.body, self._hit
-        visible = [[not 0.0 <= ray(m, data, c, u, ARENA_GROUP, 1, body, hit) < length
+        free = [False] * n if clear is None else clear.tolist()
+        visible = [[True] * len(us) if ok else
+                   [not 0.0 <= ray(m, data, c, u, ARENA_GROUP, 1, body, hit) < length
                     for u, length in zip(us, lens, strict=True)]
-                   for data, c, us, lens in zip(datas, centre, unit, ll, strict=True)]
+                   for data, c, us, lens, ok in zip(datas, centre, unit, ll, free, strict=True)]
         return light_readings(pos, axis, targets, np.array(visible, dtype=bool), gain)
 
     def ray_distances(self, data: mujoco.MjData) -> np.ndarray:

@@ -98,13 +98,19 @@ def test_gymnasium_episode_of_an_evolved_genome_scores_its_fitness():
 
 def test_readme_snippets_run_as_written(tmp_path, monkeypatch, capsys):
     snippets = _snippets()
-    assert len(snippets) == 2
+    assert len(snippets) == 4
     run = tmp_path / "runs" / "obstacle-seed0"
     shutil.copytree(GOLDEN, run)
     monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
     for code in snippets:
+        file = re.match(r"# (\w+\.py)", code)
+        if file:  # a module the next snippets use: written where the reader would put it
+            (tmp_path / file.group(1)).write_text(code)
+            continue
         exec(compile(code, "README.md", "exec"), {"__name__": "__readme__"})
     out = capsys.readouterr().out
+    assert re.search(r"clear_drive = \d+\.\d", out)
     f1 = float(re.search(r"F1 = ([-\d.]+)", out).group(1))
     spec = TaskSpec.from_config(RunDir(run).load_config())
     assert f1 == pytest.approx(Rollout(spec).run(RunDir(run).best(), 1).fitness, abs=0.05)

@@ -189,6 +189,7 @@ class RayCull:
 
     def __init__(self, grid: SafeGrid, zmin: float, q2max: float) -> None:
         self.grid, self.zmin, self.q2max = grid, zmin, q2max
+        self._cells = np.frombuffer(grid.cells, dtype=np.uint8)
 
     @classmethod
     def make(cls, spec: TaskSpec, model: mujoco.MjModel, episode: Episode, root: int
@@ -226,6 +227,18 @@ class RayCull:
         radius = float(np.hypot(off[:, 0], off[:, 1]).max()) + float(np.abs(off).max()) * sd
         grid = SafeGrid(spec, model, root, reach=radius + PROX_RANGE)
         return cls(grid, zr, (1.0 - cd) / 2.0)
+
+    def clear_many(self, q: np.ndarray) -> np.ndarray:
+        """`clear` of many robots at once: q (n, 6) holds each root's x y z qw qx qy."""
+        g = self.grid
+        x, y = q[:, 0], q[:, 1]
+        ok = ((q[:, 2] >= self.zmin) & (q[:, 4] * q[:, 4] + q[:, 5] * q[:, 5] <= self.q2max)
+              & (g.lo < x) & (x < g.hi) & (g.lo < y) & (y < g.hi))
+        if ok.any():
+            ix = ((x[ok] - g.x0) * g.inv).astype(np.intp)  # (positive: truncation as int())
+            iy = ((y[ok] - g.x0) * g.inv).astype(np.intp)
+            ok[ok] = self._cells[ix * g.n + iy] == 1
+        return ok
 
     def clear(self, x: float, y: float, z: float, qx: float, qy: float) -> bool:
         """No ray of a robot whose root is at (x, y, z) with quaternion x, y parts qx, qy can
@@ -311,7 +324,8 @@ class Lockstep(SplitOrder, LaggedOrder):
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old and
         # >= 2 physics steps per control step; light is sensed there when the lines of sight to
         # the lamps can be cast on one shared MjData (`_light_setup`)
-        self._lagged = (self._latency >= 1 and ep.substeps >= 2
+        # (a user fitness function reads every quantity after the step: the split order)
+        self._lagged = (self._latency >= 1 and ep.substeps >= 2 and ep.user_fitness is None
                         and (not self.sense_light or self._light_setup()))
         # the lagged order steps the robots' state rows through one mujoco.batch.Batch when
         # BATCH_MIN or more episodes run (`_step_lagged`), else each robot's MjData in a
@@ -352,7 +366,38 @@ class Lockstep(SplitOrder, LaggedOrder):
             self._lamp_xpos = np.stack(table)
         else:
             self._lamp_xpos = d.xpos[rows].copy()[None]
+        self._los_box = self._free_box(ep)
         return True
+
+    def _free_box(self, ep: Episode) -> tuple[float, float] | None:
+        """(half, floor z + 1 mm) when every line of sight from a robot centre inside the open
+        square |x|, |y| < half (above that height) to a lamp is free: the arena's group-0
+        geoms are one horizontal floor plane and axis-aligned boxes outside the square (its
+        walls; no obstacles), and every lamp, at every step, lies inside it above the floor.
+        A segment between two points of that convex box meets none of them, and what the ray
+        meets beyond the lamp is farther than the lamp: the cast would say "visible". None
+        when that does not hold (obstacles): every line of sight is cast."""
+        m = self.model
+        half = float(self.spec.layout.half) - 1e-6
+        g0 = np.flatnonzero(m.geom_group == 0)
+        planes = [g for g in g0 if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+        if len(planes) != 1 or not np.array_equal(m.geom_quat[planes[0]], [1, 0, 0, 0]):
+            return None
+        floor = float(m.geom_pos[planes[0]][2]) + 1e-3
+        for g in g0:
+            if g == planes[0]:
+                continue
+            if (m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX
+                    or not np.array_equal(m.geom_quat[g], [1, 0, 0, 0])):
+                return None
+            lo = self._ray_data.geom_xpos[g] - m.geom_size[g]
+            hi = self._ray_data.geom_xpos[g] + m.geom_size[g]
+            if not (lo[0] >= half or hi[0] <= -half or lo[1] >= half or hi[1] <= -half):
+                return None  # reaches into the square: an obstacle
+        lamps = self._lamp_xpos[:, ep.sensors._lamp_idx].reshape(-1, 3)
+        if not ((np.abs(lamps[:, :2]) < half - 1e-3).all() and (lamps[:, 2] > floor).all()):
+            return None
+        return half, floor
 
     def _batch_rows(self, rows: int) -> None:
         """A Batch of at least `rows` simulations (one thread: a worker process is one core),

@@ -215,12 +215,12 @@ class LaggedOrder:
         smv, wmv = self._bsmv, self._bwmv
         warn = self._bwarn  # (nsim, warnings, [lastinfo, number])
         ended: list[int] = []
-        cull = self._cull
         culled: list[int] = []
-        for i, _s, kc, kq, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
-            if cull is not None and cull.clear(smv[kq], smv[kq + 1], smv[kq + 2], smv[kq + 4],
-                                               smv[kq + 5]):
-                culled.append(i)  # nothing within IR range at p(t): no casts (`RayCull`)
+        if self._cull is not None:  # nothing within IR range at p(t): no casts (`RayCull`)
+            a = np.asarray(act)
+            xa = ep.qpos_adr
+            culled = a[self._cull.clear_many(self._bqpos[a, xa:xa + 6])].tolist()
+        for i, _s, kc, _, _, g in rows_of:  # wheel commands, as `_step_lagged_loop`
             v0, v1 = sl[i]
             if v0 != v0 or v1 != v1:  # NaN network outputs (tanh never gives inf)
                 self._fail_row(i)
@@ -404,8 +404,14 @@ class LaggedOrder:
                 slots = self.slots
                 gain = np.stack([self._tables[slots[i].job.seed][3][ti]
                                  for i, ti in zip(act, ta.tolist(), strict=True)])
-        self._light[act] = ep.sensors.light_batch([self._ray_data] * len(act), self._lsites[act],
-                                                  self._lxmat[act], lamp, gain)
+        sites = self._lsites[act]
+        clear = None
+        if self._los_box is not None:  # lines of sight known free: no cast (`_free_box`)
+            half, floor = self._los_box
+            c = sites[:, ep.sensors._centre_row]
+            clear = (np.abs(c[:, 0]) < half) & (np.abs(c[:, 1]) < half) & (c[:, 2] > floor)
+        self._light[act] = ep.sensors.light_batch([self._ray_data] * len(act), sites,
+                                                  self._lxmat[act], lamp, gain, clear)
         if self._latency == 1:
             pass  # the next network reads self._light itself (`_observed`)
         elif tc is not None:

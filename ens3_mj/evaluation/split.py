@@ -120,8 +120,11 @@ class SplitOrder:
             k = t % (self._latency + 1)
             self._hprox[rows, k] = self._prox
             self._hlight[rows, k] = self._light
-        reward = (step_reward(True, ep.weights, motors, self._light) if ep.light_task
-                  else self._obstacle_reward(motors, before))
+        if ep.user_fitness is not None:
+            reward = self._user_reward(act, motors, ended)
+        else:
+            reward = (step_reward(True, ep.weights, motors, self._light) if ep.light_task
+                      else self._obstacle_reward(motors, before))
         self._fitness += reward
         if self._tracing:
             for i in act:
@@ -130,6 +133,38 @@ class SplitOrder:
         if not ended:
             return []
         return self._finish(act, sorted(set(ended)))
+
+    def _user_reward(self: Lockstep, act: list[int], motors: np.ndarray, ended: list[int]
+                     ) -> np.ndarray:
+        """This step's value of the user's fitness function for every row (idle rows get 0):
+        the active rows as one batch, their quantities gathered as `Episode.user_step` reads
+        them. A non-finite value fails that rollout (worst fitness), with one warning."""
+        from ..fitness import Step, lamp_distance
+
+        ep, slots = self.episode, self.slots
+        rows = np.array(act)
+        pose = np.array([ep.pose(slots[i].data) for i in act])
+        lamps = np.array([ep.lamp_positions(slots[i].data) for i in act]).reshape(
+            len(act), -1, 3)
+        step = Step(motors=motors[rows], proximity=self._prox[rows], light=self._light[rows],
+                    collided=np.array([slots[i].collided for i in act]), pose=pose,
+                    lamp_distance=lamp_distance(pose[:, :2], lamps), t=self._t[rows])
+        try:
+            values = np.asarray(ep.user_fitness(step), dtype=float).reshape(len(act))
+        except Exception as exc:  # noqa: BLE001 - the user's function: its error, one line
+            raise RuntimeError(f"fitness.function={self.spec.fitness_function} raised "
+                               f"{type(exc).__name__}: {exc}") from None
+        reward = np.zeros(len(slots))
+        reward[rows] = values
+        bad = ~np.isfinite(values)
+        if bad.any():
+            log.warning("fitness.function=%s returned a non-finite value: rollout scored as "
+                        "failed", self.spec.fitness_function)
+            for i in rows[bad].tolist():
+                slots[i].failed = True
+                ended.append(i)
+            reward[rows[bad]] = 0.0
+        return reward
 
     def _fail_non_finite(self: Lockstep, act: list[int], motors: np.ndarray) -> None:
         """A network whose outputs are NaN (e.g. inf - inf in its sums): its rollout fails now,
