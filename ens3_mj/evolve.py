@@ -31,7 +31,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from . import runinfo
+from . import progress, runinfo
 from .algorithms import Algorithm, check_algorithm, create_algorithm, restore_algorithm
 from .cli import emit, wants_help
 from .cli import print_help as cli_help
@@ -321,9 +321,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
         emit(f"evaluating generation {algo.generation}: {algo.population_size} networks x "
              f"{spec.steps} steps each (a line per finished generation follows)")
     try:
-        evaluator = Episodes(make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"],
-                                            cfg.get("ray_address")),
-                             proto.episodes, proto.aggregate)
+        inner = make_evaluator(spec, int(cfg["workers"]), cfg["evaluator"],
+                               cfg.get("ray_address"))
+        evaluator = Episodes(inner, proto.episodes, proto.aggregate)
     except BaseException:
         recorder.close()  # a refused Ray address: the recording is closed, not left to exit
         raise
@@ -336,7 +336,15 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
         while algo.generation < generations:
             t0 = time.perf_counter()
             seed, genomes = algo.ask()
-            result = algo.tell(evaluator.evaluate(genomes, seed))  # EvalResult per genome
+            # a bar inside the generation (on a terminal only), cleared before its line
+            with progress.bar(len(genomes) * proto.episodes, f"generation {algo.generation}",
+                              "episodes") as pbar:
+                inner.progress = pbar.update
+                try:
+                    scored = evaluator.evaluate(genomes, seed)
+                finally:
+                    inner.progress = None
+            result = algo.tell(scored)  # EvalResult per genome
             picked = validator.pick(genomes, result.fitness) if validator else None
             wall = time.perf_counter() - t0
             row = history_row(result, None if picked is None else picked.fitness,

@@ -69,6 +69,10 @@ DEFAULT_SLOTS = 64
 #: step outweigh what it saves per robot over a Python loop of MjData (BENCHMARKS.md: 0.94x at
 #: 50 robots, 1.00-1.02x at 25, 1.04-1.1x at 8-16).
 BATCH_MIN = 32
+#: ... and with light sensed, whose per-robot work outside the Batch is larger: measured on the
+#: light bench population (BENCHMARKS.md), the Batch equals the loop at 12 robots and is
+#: 1.08x faster at 25
+LIGHT_BATCH_MIN = 16
 
 
 assert (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -644,7 +648,8 @@ class Lockstep(SplitOrder, LaggedOrder):
         if not act:
             return []
         if self._lagged:
-            if self._batched and len(act) >= (BATCH_MIN * 3 // 4 if self._in_batch else BATCH_MIN):
+            bmin = min(BATCH_MIN, LIGHT_BATCH_MIN) if self.sense_light else BATCH_MIN
+            if self._batched and len(act) >= (bmin * 3 // 4 if self._in_batch else bmin):
                 self._to_batch(act)
                 return self._step_lagged(act)
             self._to_loop(act)

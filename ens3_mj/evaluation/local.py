@@ -4,11 +4,11 @@ must equal."""
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from ..config import TaskSpec
 from ..ens3.genome import Genome
-from .engine import DEFAULT_SLOTS, Lockstep
+from .engine import DEFAULT_SLOTS, Lockstep, per_genome
 from .pool import _maxrss_kb
 from .results import EvalResult, RolloutResult, _finished, evaluations
 
@@ -18,9 +18,22 @@ class LocalEvaluator:
 
     def __init__(self, spec: TaskSpec, noise: bool = True, slots: int = DEFAULT_SLOTS) -> None:
         self.engine = Lockstep(spec, noise=noise, slots=slots)
+        self.progress: Callable[[int], None] | None = None  # called with rollouts finished
 
     def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]) -> list[RolloutResult]:
-        return _finished(self.engine.run(genomes, seed), seed)
+        if self.progress is None:
+            return _finished(self.engine.run(genomes, seed), seed)
+        eng, n = self.engine, len(genomes)
+        for i, (g, s) in enumerate(zip(genomes, per_genome(seed, n), strict=True)):
+            eng.submit(i, g, s)
+        out: list[RolloutResult | None] = [None] * n
+        while eng.busy:
+            done = eng.step()
+            for key, res in done:
+                out[key] = res  # type: ignore[index]
+            if done:
+                self.progress(len(done))
+        return _finished(out, seed)  # type: ignore[arg-type]
 
     def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
                  ) -> list[EvalResult]:

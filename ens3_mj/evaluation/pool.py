@@ -9,7 +9,7 @@ import multiprocessing as mp
 import os
 import resource
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 
 from ..config import TaskSpec
@@ -148,6 +148,7 @@ class PoolEvaluator:
         self.slots = slots
         self._ctx = mp.get_context("forkserver")
         self._pool: list[_Worker] = []
+        self.progress: Callable[[int], None] | None = None  # called with rollouts finished
 
     def _spawn(self) -> _Worker:
         return _Worker(self._ctx, self.spec_dict, self.noise, self.slots or DEFAULT_SLOTS)
@@ -216,6 +217,8 @@ class PoolEvaluator:
                                 if results[k] is None:
                                     results[k] = _unpack(packed)
                                     remaining -= 1
+                                    if self.progress is not None:
+                                        self.progress(1)
                                 w.inflight.discard(k)
                         elif msg[0] == "ready":
                             w.ready = True
