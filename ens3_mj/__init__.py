@@ -9,7 +9,7 @@ import os
 if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "disable")
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402
 
 
 def _check_interpreter() -> None:
@@ -57,16 +57,6 @@ def load(task, seed: int | None = None, noise: bool = True, overrides: list[str]
     `task` is a task name (see `known_tasks()`) or a `TaskSpec`; `seed` seeds the
     environment's random state (start poses and sensor noise of its episodes).
     """
-    from dm_control import composer
+    from .tasks import load as _load
 
-    from .config import load_spec
-    from .tasks import make_task
-
-    spec = load_spec(task, overrides)
-    return composer.Environment(
-        make_task(spec, noise=noise),
-        random_state=seed,
-        strip_singleton_obs_buffer_dim=True,
-        recompile_mjcf_every_episode=False,
-        legacy_step=False,
-    )
+    return _load(task, seed, noise, overrides)

@@ -65,6 +65,7 @@ from .evaluation import (
     default_workers,
     network_inputs,
 )
+from .runinfo import cpu_model
 
 OUTPUTS = ["motor_left", "motor_right"]
 PAPER = {"generations": 200, "population": 50, "steps": 5000}
@@ -117,16 +118,6 @@ def bench_population(n: int | None = None, task: str = "obstacle") -> tuple[list
     genomes = [Genome.from_dict(g, where=f"{path.name} genome {k}")
                for k, g in enumerate(doc["genomes"])]
     return genomes[:n] if n else genomes, doc["made_by"]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 # -- the measurements ------------------------------------------------------------------------
@@ -252,9 +243,9 @@ def composer_rate(task_overrides: list[str], genomes: list[Genome], seed: int,
                   budget: int, task: str = "obstacle") -> float:
     """Control steps/s of the dm_control Environment loop with the networks, up to `budget`
     control steps in all (long episodes are cut there: the rate per step is what counts)."""
-    import ens3_mj
+    from .tasks import load
 
-    env = ens3_mj.load(task, seed=seed, overrides=task_overrides)
+    env = load(task, seed=seed, overrides=task_overrides)
     spec = env.task.spec
     steps, wall = 0, 0.0
     for g in genomes:

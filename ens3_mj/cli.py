@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -23,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from .errors import UserError
+from .errors import UserError, silence_stdout
 from .paths import tasks_dir
 
 _KEY = re.compile(r"([A-Za-z_]\w*):(?:\s|$)(.*)")
@@ -36,17 +35,6 @@ def emit(text: str) -> None:
         sys.stdout.flush()
     except BrokenPipeError:
         silence_stdout()
-
-
-def silence_stdout() -> None:
-    """Point stdout at /dev/null so the interpreter's final flush cannot raise again."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
-    finally:
-        os.close(devnull)
 
 
 def _inline_comment(rest: str) -> str:

@@ -419,7 +419,7 @@ def measure_text(m: dict[str, Any]) -> str:
 
 def report(summaries: list[dict[str, Any]], a: Args, m: dict[str, Any], started: str,
            elapsed: float) -> str:
-    from .bench import cpu_model
+    from .runinfo import cpu_model
 
     lines = ["# ENS3, NEAT and CMA-ES on the same tasks", "",
              "**Scale:** " + "; ".join(_scale(summaries, a.tasks)) + f". Seeds "

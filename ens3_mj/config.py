@@ -534,14 +534,15 @@ def _inputs(key: str, v: Any) -> None:
                   "(e.g. [proximity, constant])", v)
 
 
+#: The obstacle task's per-step fitness variants (episode.ObstacleFitness computes them)
+OBSTACLE_FITNESS = ("f1", "straight", "fm")
+
 #: The fitness keys of each experiment: F2's weights (light), F1's variants (obstacle).
 FITNESS_KEYS = {"light": ("alpha", "beta", "gamma", "forward_only", "function"),
                 "obstacle": ("variant", "beta", "window", "function")}
 
 
 def _fitness(key: str, v: Any) -> None:
-    from .episode import OBSTACLE_FITNESS
-
     weights: dict[str, Rule | Callable[[str, Any], None]] = {
         n: Rule("float", -1e6, 1e6) for n in ("alpha", "beta", "gamma")}
     _fields(key, v, {**weights, "forward_only": Rule("bool"), "function": Rule("str", null=True),
@@ -579,11 +580,11 @@ def _variation(key: str, v: Any) -> None:
 
 
 def _schedule(key: str, v: Any) -> None:
-    from .ens3.algorithm import SCHEDULE_EXAMPLE, _parse_schedule
+    from .ens3.algorithm import SCHEDULE_EXAMPLE, parse_schedule
 
     if v is not None and not isinstance(v, list | dict):
         _fail_key(key, f"must be a list like {SCHEDULE_EXAMPLE}", v)
-    for start in _parse_schedule(v):
+    for start in parse_schedule(v):
         if start > MAX_GENERATIONS:
             _fail_key(key, f"names generation {start}, beyond {MAX_GENERATIONS}", v)
 

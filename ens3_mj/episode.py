@@ -86,7 +86,6 @@ IR_STREAM = 11
 #: fitness. Their turning term reads a moving average of the motor signals over `window`
 #: control steps, not one step: per step, a wheel that flips between +1 and -1 each control
 #: step scores full marks while the robot pivots in place (measured, issue 23).
-OBSTACLE_FITNESS = ("f1", "straight", "fm")
 
 
 @dataclass(frozen=True)

@@ -82,8 +82,6 @@ def describe_error(exc: BaseException) -> tuple[int, str | None] | None:
     if isinstance(exc, KeyboardInterrupt):
         return 130, "interrupted"
     if isinstance(exc, BrokenPipeError):  # the reader went away (`| head`): stop quietly
-        from .cli import silence_stdout
-
         silence_stdout()
         return 141, None
     return None
@@ -125,6 +123,19 @@ def skip_exit_handlers() -> None:
     has already said how it ended and kept its files."""
     global _skip_exit_handlers
     _skip_exit_handlers = True
+
+
+def silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush cannot raise again."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    finally:
+        os.close(devnull)
 
 
 def run_cli(main: Callable[[list[str]], int | None], argv: list[str] | None = None) -> NoReturn:

@@ -135,7 +135,7 @@ def fig_study(rows: dict[str, dict[int, dict]], metrics: list[tuple[str, str]],
               path: str | Path | None = None):
     """The factor study: one panel per metric, one column per cell; each seed a dot, the
     median over seeds a bar with its bootstrap 90 % interval."""
-    from .study import bootstrap_median
+    from .stats import bootstrap_median
 
     plt = _plt()
     shown = [(k, h) for k, h in metrics if any(k in r for c in rows.values() for r in c.values())]

@@ -34,9 +34,9 @@ class KheperaEnv(gymnasium.Env):
 
     def __init__(self, task: str = "obstacle", overrides: list[str] | None = None,
                  noise: bool = True) -> None:
-        import ens3_mj
+        from .tasks import load
 
-        self._env = ens3_mj.load(task, seed=0, noise=noise, overrides=overrides)
+        self._env = load(task, seed=0, noise=noise, overrides=overrides)
         self.spec_task = self._env.task.spec
         box = spaces.Box(0.0, SENSOR_MAX, shape=(8,), dtype=np.float64)
         self.observation_space = spaces.Dict({"proximity": box, "light": box})

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import __version__
+from ._version import __version__
 from .rundir import RunDir, run_name
 
 # keys whose value is shown in the first line of a run, in this order
@@ -269,3 +269,16 @@ def summary_png(run_dir: Path) -> tuple[Path | None, str]:
     fig.savefig(tmp, dpi=100, format="png")
     os.replace(tmp, path)
     return path, "summary.png (fitness and network size per generation)"
+
+
+def cpu_model() -> str:
+    """The CPU's model name (every figure names the machine it was measured on)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown CPU"

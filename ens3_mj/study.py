@@ -34,6 +34,7 @@ from .errors import UserError, run_cli
 from .files import loads_yaml, read_text_capped
 from .paths import tasks_dir
 from .rundir import RunDir, run_name
+from .stats import bootstrap_median
 
 EXPERIMENTS = ("obstacle", "light")
 CELL_KEYS = {"set", "obstacle", "light", "task", "experiments"}
@@ -402,19 +403,6 @@ def references(cell: str, plan: Plan, m: dict[str, Any], s: Settings) -> dict[st
 
 
 # -- summarising -------------------------------------------------------------------------------
-
-def bootstrap_median(xs: list[float], level: float = 0.90, n: int = 2000, seed: int = 0
-                     ) -> tuple[float, float, float]:
-    """Median of `xs` and a bootstrap `level` interval of it (seeds resampled with
-    replacement `n` times, percentile interval; fixed generator, so reruns agree)."""
-    x = np.array([v for v in xs if v == v], dtype=float)
-    if not x.size:
-        return math.nan, math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    meds = np.median(x[rng.integers(0, x.size, size=(n, x.size))], axis=1)
-    a = (1 - level) / 2
-    return float(np.median(x)), float(np.quantile(meds, a)), float(np.quantile(meds, 1 - a))
-
 
 def _fmt(v: Any, nd: int) -> str:
     if isinstance(v, float):

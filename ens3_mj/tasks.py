@@ -100,3 +100,21 @@ TASK_CLASSES = {"obstacle": ObstacleAvoidance, "light": LightSeeking}
 
 def make_task(spec: TaskSpec, noise: bool = True) -> KheperaTask:
     return TASK_CLASSES[spec.experiment](spec, noise=noise)
+
+
+def load(task, seed: int | None = None, noise: bool = True, overrides: list[str] | None = None):
+    """The task as a dm_env `composer.Environment` (observations `proximity`, `light`).
+
+    `task` is a task name (see `known_tasks()`) or a `TaskSpec`; `seed` seeds the
+    environment's random state (start poses and sensor noise of its episodes).
+    """
+    from .config import load_spec
+
+    spec = load_spec(task, overrides)
+    return composer.Environment(
+        make_task(spec, noise=noise),
+        random_state=seed,
+        strip_singleton_obs_buffer_dim=True,
+        recompile_mjcf_every_episode=False,
+        legacy_step=False,
+    )

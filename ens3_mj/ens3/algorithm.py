@@ -73,7 +73,7 @@ class ENS3Config:
             self.variation = VariationParams.from_mapping(self.variation)
         if not isinstance(self.variation, VariationParams):
             raise UserError(f"variation must be a mapping of parameters, got {self.variation!r}")
-        self.schedule = _parse_schedule(self.schedule)
+        self.schedule = parse_schedule(self.schedule)
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None, where: str = "ens3") -> ENS3Config:
@@ -119,7 +119,7 @@ class ENS3Config:
 SCHEDULE_EXAMPLE = "[{generation: 50, p_delete_neuron: 0.05}]"
 
 
-def _parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
+def parse_schedule(schedule: Any) -> dict[int, dict[str, Any]]:
     if schedule is None:
         return {}
     if isinstance(schedule, list | tuple):
