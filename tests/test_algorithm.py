@@ -275,9 +275,9 @@ def test_variation_params_object_accepted():
 
 def test_schedule_hints_name_one_form():
     """Every message about a malformed schedule suggests the list form the task files use."""
-    from ens3_mj.ens3.algorithm import SCHEDULE_EXAMPLE, _parse_schedule
+    from ens3_mj.ens3.algorithm import SCHEDULE_EXAMPLE, parse_schedule
 
     for bad in (5, {"x": {}}, [3], [{"generation": "abc"}]):
         with pytest.raises(UserError) as e:
-            _parse_schedule(bad)
+            parse_schedule(bad)
         assert str(e.value).endswith(f"e.g. schedule={SCHEDULE_EXAMPLE}"), str(e.value)

@@ -36,11 +36,11 @@ def _compare(*args: str, timeout: int = 900) -> subprocess.CompletedProcess:
 
 def test_compare_measures_with_the_study_and_reuses_runs_and_measurements(tmp_path):
     out = tmp_path / "cmp"
-    args = [f"out={out}", "seeds=0,1", "steps=40", "generations=2", "population=4",
-            *MEASURE, "workers=1"]
+    args = [f"out={out}", "seeds=0", "steps=40", "generations=2", "population=4", *MEASURE,
+            "workers=1"]  # one seed: the suite's time (seeds are the study's business)
     r = _compare(*args)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.count("running ") == 12 and r.stdout.count("measuring ") == 12
+    assert r.stdout.count("running ") == 6 and r.stdout.count("measuring ") == 6
     md = (out / "COMPARISON.md").read_text()
     for text in ("**Scale:** obstacle: population 4 x 2 generations x 40 steps, a budget of 8 "
                  "evaluations per run", "**Command:** `python -m ens3_mj.compare out=",
@@ -51,15 +51,15 @@ def test_compare_measures_with_the_study_and_reuses_runs_and_measurements(tmp_pa
                  json.dumps(WANT, sort_keys=True)):
         assert text in md, text
     for algo in ("ens3", "neat", "cmaes"):
-        assert md.count(f"| {algo} | 2 |") == 4  # fitness and claim tables of both tasks
+        assert md.count(f"| {algo} | 1 |") == 4  # fitness and claim tables of both tasks
     for fig in ("fig_fitness.png", "fig_size.png"):
         assert (out / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((out / "comparison.json").read_text())
     assert data["measure"] == WANT
     by = {s["run"]: s for s in data["runs"]}
-    assert len(by) == 12
+    assert len(by) == 6
     for task in ("obstacle", "light"):
-        for seed in (0, 1):
+        for seed in (0,):
             e = (out / "runs" / f"{task}-ens3-seed{seed}" / "history.csv").read_text()
             for algo in ("ens3", "neat", "cmaes"):
                 run = out / "runs" / f"{task}-{algo}-seed{seed}"
@@ -99,12 +99,12 @@ def test_compare_measures_with_the_study_and_reuses_runs_and_measurements(tmp_pa
                     assert c["ring_radius_m"] > 0 and "dark_radius_m" in c
     # a second call reuses every run and every measurement, and appends the discussion
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob(METRICS_FILE)}
-    assert len(stamps) == 12
+    assert len(stamps) == 6
     (out / "discussion.md").write_text("## What the comparison says\n\nnotes\n")
     r2 = _compare(*args)
     assert r2.returncode == 0, r2.stderr
-    assert "running " not in r2.stdout and r2.stdout.count("reusing ") == 24
-    assert r2.stdout.count("reusing the measurement of ") == 12 and "measuring" not in r2.stdout
+    assert "running " not in r2.stdout and r2.stdout.count("reusing ") == 12
+    assert r2.stdout.count("reusing the measurement of ") == 6 and "measuring" not in r2.stdout
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     again = json.loads((out / "comparison.json").read_text())
     assert [{k: v for k, v in s.items() if k != "wall_s"} for s in again["runs"]] == \

@@ -75,6 +75,14 @@ def test_quick_reproduce_writes_report_figures_and_numbers_from_the_runs(tmp_pat
     err = _one_line_exit_2(["quick=true", "seeds=1", f"runs={tmp_path / 'empty'}",
                             f"docs={docs}", f"report={tmp_path / 'N.md'}", "measure=false"])
     assert "not a finished run" in err and not (tmp_path / "empty" / "obstacle-seed0").exists()
+    # a corrupt results cache beside finished runs: one line, exit 2, nothing written
+    bad = tmp_path / "bad_docs"
+    bad.mkdir()
+    (bad / "results.json").write_text('{"1": {"rows": [')  # cut short
+    err = _one_line_exit_2(["quick=true", "seeds=1", f"runs={runs}", f"docs={bad}",
+                            f"report={tmp_path / 'R.md'}", "workers=1", "claims=6"])
+    assert "results.json is not valid JSON" in err
+    assert not (tmp_path / "R.md").exists()  # nothing written
 
 
 def _one_line_exit_2(args: list[str]) -> str:
@@ -90,16 +98,3 @@ def test_bad_arguments_give_one_line_and_exit_2():
         _one_line_exit_2([bad])
 
 
-def test_corrupt_results_cache_gives_one_line_and_exit_2(tmp_path):
-    docs = tmp_path / "docs"
-    docs.mkdir()
-    (docs / "results.json").write_text('{"1": {"rows": [')  # cut short
-    # claim 6 needs runs: an empty runs folder would evolve, so point at finished quick runs
-    runs = tmp_path / "runs"
-    args = ["quick=true", "seeds=1", f"runs={runs}", f"docs={tmp_path / 'd0'}",
-            f"report={tmp_path / 'R0.md'}", "workers=1", "claims=6"]
-    assert main(args) == 0
-    err = _one_line_exit_2([*args[:3], f"docs={docs}", f"report={tmp_path / 'R.md'}",
-                            "workers=1", "claims=6"])
-    assert "results.json is not valid JSON" in err
-    assert not (tmp_path / "R.md").exists()  # nothing written
