@@ -10,11 +10,15 @@ row per cell, medians over seeds with a bootstrap 90 % interval, and a figure.
 The grid is data (tasks/_study.yaml, or grid=FILE): cells of config overrides on the default
 world. A key the tasks do not have is refused in one line. Finished runs (checkpoint at the
 last generation) and their measurements (study_metrics.json in the run folder) are reused, so
-a rerun only does what is missing.
+a rerun only does what is missing; a cell whose config equals an earlier cell's (a key set to
+its default) is that cell's runs. `plan=true` lists what would be reused, resumed or evolved
+and how long it takes at the speed of the finished runs in the folder, and stops. Nothing is
+evolved into the repository's committed results/ unless write=true asks for it.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -65,6 +69,8 @@ class Settings:
     workers: int = 0
     evaluator: str = "pool"
     ray_address: str | None = None
+    plan: bool = False
+    write: bool = False
 
 
 @dataclasses.dataclass
@@ -180,8 +186,143 @@ def plans(grid: dict[str, Any], s: Settings) -> list[Plan]:
 
 # -- running -----------------------------------------------------------------------------------
 
+#: the repository's committed results (absent in an installed wheel)
+COMMITTED = Path(__file__).resolve().parents[1] / "results"
+
+
+def share_equal(todo: list[Plan], grid: dict[str, Any], s: Settings) -> dict[str, str]:
+    """Point every plan whose config equals an earlier cell's (in the grid's order, selected
+    or not: e.g. a cell that sets a key to its default) at that cell's run folder, so that
+    equal configs are evolved once. Returns {cell: the cell it shares with}."""
+    every = plans(grid, dataclasses.replace(s, cells=None))
+    first: dict[str, Plan] = {}
+    for p in every:
+        first.setdefault(json.dumps(_strip(_config_of(p)), sort_keys=True, default=str), p)
+    shared: dict[str, str] = {}
+    for p in todo:
+        owner = first[json.dumps(_strip(_config_of(p)), sort_keys=True, default=str)]
+        if owner.cell != p.cell:
+            p.out = owner.out
+            shared[p.cell] = owner.cell
+    return shared
+
+
+#: keys added after runs were made, and what a run made before them did (its config lacks
+#: the key): equal to a plan that sets that value
+BEFORE_KEYS = {"episodes": 1, "episodes_aggregate": "mean", "fitness.variant": "f1",
+               "fitness.beta": 1.0, "fitness.window": 10, "validation.episodes": 0,
+               "validation.top": 1}
+
+
+def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, f"{pre}{k}."))
+        else:
+            out[f"{pre}{k}"] = v
+    return out
+
+
+def config_diff(plan: Plan) -> str | None:
+    """How the config in the plan's folder differs from the plan's (the first key, with both
+    values), or None: equal, or no folder yet. A key the run predates counts as its
+    `BEFORE_KEYS` value."""
+    rd = RunDir(plan.out)
+    if not rd.config_file.is_file():
+        return None
+    have = _flat(_strip(to_dict(rd.saved_config())))
+    want = _flat(_strip(_config_of(plan)))
+    for k in sorted(set(have) | set(want)):
+        a = have.get(k, BEFORE_KEYS.get(k, "absent"))
+        b = want.get(k, BEFORE_KEYS.get(k, "absent"))
+        if a != b:
+            return f"{k}: {a} in the folder, {b} here"
+    return None
+
+
+def status(plan: Plan) -> tuple[str, int]:
+    """What `ensure` would do with `plan`: reuse, resume or evolve, and generations left."""
+    rd = RunDir(plan.out)
+    diff = config_diff(plan)
+    if diff:
+        return f"refused, evolved with another config ({diff})", 0
+    if finished(plan.out, plan.generations):
+        return "reuse", 0
+    if rd.checkpoint.is_file():
+        done = int(rd.checkpoint_data()["generation"])
+        return f"resume at generation {done}", plan.generations - done
+    return "evolve", plan.generations
+
+
+def seconds_per_generation(runs: Path) -> dict[tuple, float]:
+    """Median wall seconds per generation of the finished runs under `runs`, by what sets a
+    generation's work: (experiment, population, steps, episodes)."""
+    by: dict[tuple, list[float]] = {}
+    for timing in runs.glob("*/*/timing.csv"):
+        try:
+            cfg = RunDir(timing.parent).load_config()
+            key = (cfg["experiment"], int(cfg["population"]), int(cfg["steps"]),
+                   int(cfg.get("episodes", 1)))
+            rows = timing.read_text().splitlines()[1:]
+            by.setdefault(key, []).extend(float(r.split(",")[1]) for r in rows if r)
+        except (UserError, KeyError, ValueError, IndexError, OSError):
+            continue
+    return {k: float(statistics.median(v)) for k, v in by.items() if v}
+
+
+def print_plan(todo: list[Plan], shared: dict[str, str], s: Settings) -> None:
+    """The dry run's table (stdout): every run, what happens to it, and the time it takes."""
+    speed = seconds_per_generation(s.runs)
+    total, unknown = 0.0, 0
+    emit(f"study plan: {len(todo)} runs in {s.runs} (nothing is evolved: plan=true)")
+    for p in todo:
+        what, left = status(p)
+        cfg = _config_of(p)
+        key = (cfg["experiment"], int(cfg["population"]), int(cfg["steps"]),
+               int(cfg.get("episodes", 1)))
+        est = ""
+        if left:
+            if key in speed:
+                total += left * speed[key]
+                est = f"  ~{left * speed[key] / 60:.0f} min ({left} gen x {speed[key]:.1f} s)"
+            else:
+                unknown += 1
+                est = f"  {left} gen, no finished run here to time it by"
+        note = f" (= cell {shared[p.cell]})" if p.cell in shared else ""
+        emit(f"  {p.cell}{note} {p.experiment} seed {p.seed}: {what}  {p.out}{est}")
+    emit(f"to evolve: ~{total / 60:.0f} min at the measured speed"
+         + (f", plus {unknown} runs not timed" if unknown else "")
+         + "; measuring the winners comes on top")
+
+
+def refuse_committed(todo: list[Plan], s: Settings) -> None:
+    """Evolving into the repository's committed results/ only when asked (write=true)."""
+    try:
+        inside = s.runs.resolve().is_relative_to(COMMITTED)
+    except OSError:
+        return
+    if not inside or s.write:
+        return
+    new = [p for p in todo if status(p)[1]]
+    if new:
+        raise UserError(f"runs={s.runs} holds committed results and {len(new)} runs would be "
+                        f"evolved into it (first: cell {new[0].cell}); choose runs=runs/study, "
+                        "or add write=true to add to the committed results")
+
+_composed: dict[tuple, dict[str, Any]] = {}
+
+
 def _config_of(plan: Plan) -> dict[str, Any]:
-    return to_dict(compose(plan.task, plan.overrides))
+    """The plan's composed config; composed once per task and overrides other than the seed
+    (the grid's seeds differ in that literal only)."""
+    rest = tuple(o for o in plan.overrides if not o.startswith("seed="))
+    key = (plan.task, rest)
+    if key not in _composed:
+        _composed[key] = to_dict(compose(plan.task, list(rest)))
+    cfg = copy.deepcopy(_composed[key])
+    cfg["seed"] = plan.seed
+    return cfg
 
 
 def _strip(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -207,13 +348,10 @@ def ensure(plan: Plan, s: Settings) -> Path:
 
     run = plan.out
     rd = RunDir(run)
-    if rd.config_file.is_file():
-        have = _strip(to_dict(rd.saved_config()))
-        want = _strip(_config_of(plan))
-        if have != want:
-            diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
-            raise UserError(f"{run} was evolved with another config ({diff[0]} differs); "
-                            "delete it or choose another runs=DIR")
+    diff = config_diff(plan)
+    if diff:
+        raise UserError(f"{run} was evolved with another config ({diff}); delete it or "
+                        "choose another runs=DIR")
     if finished(run, plan.generations):
         return run
     execution = [f"workers={s.workers}", f"evaluator={s.evaluator}"]
@@ -529,6 +667,10 @@ KEYS = dataclass_keys(
     Key("workers", int, help="evaluation processes per run (0 = one per core)", lo=0),
     Key("evaluator", help="how each run evaluates", choices=("pool", "ray")),
     Key("ray_address", help="evaluator=ray: the cluster's host:port"),
+    Key("plan", bool, help="a dry run: list what would be reused, resumed or evolved and how "
+        "long it takes at the speed of the finished runs here, then stop"),
+    Key("write", bool, help="allow evolving into a folder under the repository's results/ "
+        "(committed runs are never added to unasked)"),
 )
 
 
@@ -545,6 +687,14 @@ def main(argv: list[str]) -> int:
     scale_name, scale = scale_of(grid, s)
     m = measure_settings(grid, scale)
     todo = plans(grid, s)  # every key checked before anything runs
+    shared = share_equal(todo, grid, s)
+    if s.plan:
+        print_plan(todo, shared, s)
+        return 0
+    refuse_committed(todo, s)
+    for cell, owner in sorted(shared.items()):
+        print(f"cell {cell} has the config of cell {owner}: its runs are {owner}'s",
+              file=sys.stderr)
     done: list[tuple[Plan, Path]] = []
     for plan in todo:
         done.append((plan, ensure(plan, s)))

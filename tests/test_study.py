@@ -143,3 +143,34 @@ def test_the_paper_scale_check_measures_and_evolves_as_the_grid():
     assert paper["scales"]["paper"] == grid["scales"]["paper"]
     assert paper["cells"]["old_world"]["set"] == grid["cells"]["old_world"]["set"]
     assert paper["cells"]["default"] == grid["cells"]["default"] == {}
+
+
+def test_plan_is_a_dry_run_and_equal_cells_share_their_runs(tmp_path, capsys):
+    grid = GRID.replace("default: {}", "default: {}\n  same: {set: {robot.latency_steps: 1}}")
+    (tmp_path / "grid.yaml").write_text(grid)
+    runs = tmp_path / "runs"
+    args = [f"grid={tmp_path / 'grid.yaml'}", f"runs={runs}", "plan=true", "workers=1",
+            f"report={tmp_path / 'STUDY.md'}", f"docs={tmp_path / 'docs'}"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    lines = [ln.strip() for ln in out.splitlines()]
+    # latency_steps: 1 is the default: the cell is the default cell's runs, not new ones
+    same = [ln for ln in lines if ln.startswith("same (= cell default) obstacle seed 0")]
+    assert same and same[0].endswith("no finished run here to time it by")
+    assert (runs / "default" / "obstacle-seed0").as_posix() in same[0]
+    assert any(ln.startswith("nerd_selection light seed 0: evolve") for ln in lines)
+    assert out.splitlines()[-1].startswith("to evolve: ")
+    assert not runs.exists() and not (tmp_path / "STUDY.md").exists()  # nothing was made
+
+
+def test_committed_results_get_no_new_runs_unasked(tmp_path, monkeypatch):
+    from ens3_mj import study
+    from ens3_mj.errors import UserError
+
+    monkeypatch.setattr(study, "COMMITTED", tmp_path / "results")
+    (tmp_path / "grid.yaml").write_text(GRID)
+    args = [f"grid={tmp_path / 'grid.yaml'}", f"runs={tmp_path / 'results' / 'study'}",
+            "workers=1", f"report={tmp_path / 'STUDY.md'}", f"docs={tmp_path / 'docs'}"]
+    with pytest.raises(UserError, match="holds committed results and 4 runs would be evolved"):
+        main(args)
+    assert not (tmp_path / "results").exists()
