@@ -1,6 +1,6 @@
 """One episode of an experiment, on a raw MjModel/MjData: reset, act, sense, score.
 
-Both the dm_control task (`ens3_mj.tasks`) and the fast evaluator (`ens3_mj.evaluator`) drive
+Both the dm_control task (`ens3_mj.tasks`) and the fast evaluator (`ens3_mj.evaluation`) drive
 the simulation through this class, in the same order of calls, so a genome scores the same in
 either (a test checks it step by step). The order within a control step is:
 

@@ -25,7 +25,7 @@ from ens3_mj.config import compose, load_spec, to_dict
 from ens3_mj.ens3.algorithm import ENS3
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.network import Network
-from ens3_mj.evaluator import LocalEvaluator, Rollout, network_inputs
+from ens3_mj.evaluation import LocalEvaluator, Rollout, network_inputs
 from ens3_mj.evolve import OUTPUTS, ens3_config, history_row, main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -38,7 +38,7 @@ from ens3_mj.analysis import (
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.network import bistable_interval
-from ens3_mj.evaluator import Rollout
+from ens3_mj.evaluation import Rollout
 
 LABELS = [f"ir{i}" for i in range(8)] + [f"ls{i}" for i in range(8)]
 OUT = ["motor_left", "motor_right"]

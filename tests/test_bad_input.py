@@ -21,7 +21,7 @@ from conftest import last_wins
 
 from ens3_mj.config import compose, to_dict
 from ens3_mj.ens3.genome import Genome
-from ens3_mj.evaluator import DIE_ENV, LocalEvaluator, Rollout, worst_fitness
+from ens3_mj.evaluation import DIE_ENV, LocalEvaluator, Rollout, worst_fitness
 from ens3_mj.safety import LOCK_NAME
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -551,11 +551,11 @@ def test_nan_outputs_fail_the_rollout(caplog):
         pytest.skip("this BLAS sums the row in one accumulator: no NaN to test with")
     spec = TaskSpec.from_config(to_dict(compose("obstacle", ["steps=50"])))
     good = Genome.initial([f"ir{i}" for i in range(8)], ["motor_left", "motor_right"])
-    with caplog.at_level("WARNING", logger="ens3_mj.evaluator"):
+    with caplog.at_level("WARNING", logger="ens3_mj.evaluation"):
         res = Rollout(spec).run(_nan_genome(), 3, trace=True)
         batch = LocalEvaluator(spec).run([good, _nan_genome(), good], 3)
     assert res.failed and res.fitness == worst_fitness(spec) and res.steps <= 3
-    from ens3_mj.evaluator import PoolEvaluator
+    from ens3_mj.evaluation import PoolEvaluator
 
     pool = PoolEvaluator(spec, 2)  # the genome travels as a file dict: beyond the limits
     try:

@@ -15,7 +15,7 @@ import pytest
 from ens3_mj import bench
 from ens3_mj.config import load_spec
 from ens3_mj.episode import Episode, episode_seed
-from ens3_mj.evaluator import compile_model
+from ens3_mj.evaluation import compile_model
 
 
 @pytest.mark.parametrize("task", bench.TASKS)

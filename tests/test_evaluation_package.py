@@ -1,13 +1,12 @@
-"""The evaluation package's seams: every evaluator kind satisfies one `Evaluator` protocol, the
-old `ens3_mj.evaluator` imports name the very same objects, and the engine's collision flags
-come from Episode's public `obstacle_flags` (walls and obstacles, never the floor or robot)."""
+"""The evaluation package's seams: every evaluator kind satisfies one `Evaluator` protocol, and
+the engine's collision flags come from Episode's public `obstacle_flags` (walls and obstacles,
+never the floor or robot)."""
 
 from __future__ import annotations
 
 import mujoco
 
 import ens3_mj.evaluation as evaluation
-import ens3_mj.evaluator as old
 from ens3_mj.config import load_spec
 from ens3_mj.evaluation import (
     Evaluator,
@@ -31,11 +30,6 @@ def test_every_evaluator_kind_satisfies_the_protocol():
     finally:
         local.close()
         pool.close()
-
-
-def test_old_module_reexports_the_package():
-    for name in old.__all__:
-        assert getattr(old, name) is getattr(evaluation, name), name
 
 
 def test_engine_takes_collision_flags_from_episode():

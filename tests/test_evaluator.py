@@ -23,7 +23,7 @@ from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.network import Network
 from ens3_mj.ens3.variation import VariationParams, mutate
 from ens3_mj.episode import Episode
-from ens3_mj.evaluator import (
+from ens3_mj.evaluation import (
     DIE_ENV,
     LocalEvaluator,
     Lockstep,
@@ -323,7 +323,7 @@ def test_unstable_rollout_scores_worst_fitness_and_run_goes_on(caplog):
     spec = unstable_spec()
     still = Genome.initial(spec.input_labels, OUTPUTS)  # stands still: stays stable
     pop = [still, spinner(spec), still]
-    with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluator"):
+    with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluation"):
         fit = LocalEvaluator(spec).evaluate(pop, 0)
     assert fit[1].failed and fit[1].steps < spec.steps and not fit[0].failed
     assert fit[1].fitness == worst_fitness(spec) and fit[0].fitness == fit[2].fitness == 0.0
@@ -346,7 +346,7 @@ def test_pool_equals_local_and_replaces_a_dead_worker(tmp_path, monkeypatch, cap
     try:
         assert pool.evaluate(pop, 7) == local
         token.touch()  # the next worker to get jobs dies holding them
-        with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluator"):
+        with caplog.at_level(logging.WARNING, logger="ens3_mj.evaluation"):
             assert pool.evaluate(pop, 7) == local
         assert not token.exists() and "died" in caplog.text
         assert pool.evaluate(pop[::-1], 7) == local[::-1]

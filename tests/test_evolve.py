@@ -16,7 +16,7 @@ from conftest import last_wins
 
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
-from ens3_mj.evaluator import Rollout
+from ens3_mj.evaluation import Rollout
 from ens3_mj.evolve import main
 
 ROOT = Path(__file__).resolve().parents[1]

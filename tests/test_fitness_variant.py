@@ -9,7 +9,7 @@ import ens3_mj
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
 from ens3_mj.ens3.network import Network
-from ens3_mj.evaluator import Rollout, network_inputs
+from ens3_mj.evaluation import Rollout, network_inputs
 from ens3_mj.transfer.__main__ import step_fitness
 
 BASE = ["steps=300"]

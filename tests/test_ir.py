@@ -20,7 +20,7 @@ from ens3_mj import calibrate
 from ens3_mj.config import load_spec
 from ens3_mj.episode import Episode
 from ens3_mj.errors import UserError
-from ens3_mj.evaluator import compile_model
+from ens3_mj.evaluation import compile_model
 from ens3_mj.irdata import DISTANCES_MM, analyse, measured_curves
 from ens3_mj.sensors import (
     KSIM_SAMPLES,

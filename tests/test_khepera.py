@@ -13,7 +13,7 @@ from ens3_mj import calibrate
 from ens3_mj.config import load_spec
 from ens3_mj.episode import Episode
 from ens3_mj.errors import UserError
-from ens3_mj.evaluator import compile_model
+from ens3_mj.evaluation import compile_model
 from ens3_mj.paths import model_path
 from ens3_mj.sensors import PROX_TABLE_MM, PROX_TABLE_READING
 

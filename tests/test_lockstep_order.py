@@ -14,7 +14,7 @@ import pytest
 from ens3_mj import bench
 from ens3_mj.config import load_spec
 from ens3_mj.ens3.genome import Genome
-from ens3_mj.evaluator import Lockstep
+from ens3_mj.evaluation import Lockstep
 
 OUTPUTS = ["motor_left", "motor_right"]
 

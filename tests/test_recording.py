@@ -111,7 +111,7 @@ def test_graph_has_one_node_per_neuron_and_one_edge_per_synapse(run_dir: Path) -
 
 def test_replayed_path_has_a_point_per_step_plus_start(run_dir: Path) -> None:
     from ens3_mj.config import TaskSpec
-    from ens3_mj.evaluator import Rollout
+    from ens3_mj.evaluation import Rollout
     from ens3_mj.rundir import RunDir
 
     chunks = _chunks(run_dir / "recording.rrd")
@@ -299,7 +299,7 @@ def test_recorder_records_what_it_is_handed(tmp_path: Path) -> None:
     """The recorder runs nothing: a generation and a replay made here are what the file holds."""
     from ens3_mj.config import TaskSpec, compose, to_dict
     from ens3_mj.ens3.algorithm import ENS3
-    from ens3_mj.evaluator import Rollout
+    from ens3_mj.evaluation import Rollout
     from ens3_mj.evolve import OUTPUTS, ens3_config
     from ens3_mj.recording import make_recorder
 

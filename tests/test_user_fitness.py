@@ -14,7 +14,7 @@ import yaml
 from test_evaluator import composer_episode, hand_genome, population
 
 from ens3_mj.config import load_spec
-from ens3_mj.evaluator import Lockstep, Rollout
+from ens3_mj.evaluation import Lockstep, Rollout
 
 MODULE = textwrap.dedent('''
     import numpy as np

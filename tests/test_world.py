@@ -17,7 +17,7 @@ from ens3_mj import calibrate
 from ens3_mj.config import load_spec
 from ens3_mj.episode import Episode, episode_seed, motor_commands
 from ens3_mj.errors import UserError
-from ens3_mj.evaluator import Rollout, compile_model
+from ens3_mj.evaluation import Rollout, compile_model
 from ens3_mj.sensors import LIGHT_TABLE_MM, LIGHT_TABLE_READING
 
 ROOT = Path(__file__).resolve().parents[1]

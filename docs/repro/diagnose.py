@@ -12,7 +12,7 @@ import numpy as np
 
 from ens3_mj.analysis import front_lamp, lamp_approach
 from ens3_mj.config import TaskSpec
-from ens3_mj.evaluator import Rollout
+from ens3_mj.evaluation import Rollout
 from ens3_mj.reproduce import spec_steps
 from ens3_mj.rundir import RunDir
 

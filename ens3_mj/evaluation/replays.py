@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from ..ens3.genome import Genome
     from .results import RolloutResult
 
-log = logging.getLogger("ens3_mj.replays")  # the name it has always logged under
+log = logging.getLogger(__name__)
 
 
 class BackgroundReplays:

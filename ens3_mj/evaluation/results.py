@@ -12,9 +12,7 @@ import numpy as np
 from ..config import TaskSpec
 from ..errors import UserError
 
-#: The name the evaluation has always logged under (ens3_mj.evaluator), so that filters and
-#: tests that listen for it keep hearing it after the split into a package.
-log = logging.getLogger("ens3_mj.evaluator")
+log = logging.getLogger("ens3_mj.evaluation")  # the package: its modules log as one
 
 
 def worst_fitness(spec: TaskSpec) -> float:
