@@ -65,3 +65,15 @@ def track(items: Iterable[T], desc: str, unit: str = "it", total: int | None = N
         for item in items:
             yield item
             b.update(1)
+
+
+def echo(line: str, err: bool = False) -> None:
+    """Print a line above any bar that is drawn (tqdm.write), or plainly when bars are off."""
+    stream = sys.stderr if err else sys.stdout
+    if enabled():
+        from tqdm import tqdm
+
+        tqdm.write(line, file=stream)
+        stream.flush()
+    else:
+        print(line, file=stream, flush=True)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import progress
 from .cli import (
     Key,
     dataclass_keys,
@@ -213,7 +214,7 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
         lines = [f"### replay on {spec.name}", "", f"genome {source}: {genome.n_hidden} hidden, "
                  f"{genome.n_synapses} synapses", "", "| start | seed | fitness | steps | end |",
                  "|---|---|---|---|---|"]
-        for k in range(starts):
+        for k in progress.track(range(starts), "replay", "starts"):
             res = rollout.run(genome, seed + k, trace=True)
             results.append(res)
             log_episode(rec, spec, res, E.START, k, k * stride)
@@ -226,8 +227,8 @@ def record(spec: TaskSpec, genome: Any, seed: int, starts: int, out: Path | None
                 strips.append(res.trace["pose"][:, :2])
             end = "failed" if res.failed else ("collided" if res.collided else "ok")
             lines.append(f"| {k} | {seed + k} | {res.fitness:.2f} | {res.steps} | {end} |")
-            print(f"start {k}: seed {seed + k}  fitness {res.fitness:9.2f}  steps {res.steps:5d}"
-                  f"  {end}", flush=True)
+            progress.echo(f"start {k}: seed {seed + k}  fitness {res.fitness:9.2f}  steps "
+                          f"{res.steps:5d}  {end}")
         if strips:
             rec.log(E.ALL_PATHS, rr.LineStrips2D(
                 strips, colors=[PATH_COLORS[k % len(PATH_COLORS)] for k in range(len(strips))],

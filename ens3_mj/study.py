@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from . import progress
 from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
 from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
@@ -700,13 +701,13 @@ def main(argv: list[str]) -> int:
         done.append((plan, ensure(plan, s)))
     rows: dict[str, dict[int, dict[str, Any]]] = {}
     refs: dict[str, dict[str, Any]] = {}
-    for plan, run in done:
+    for plan, run in progress.track(done, "measuring", "runs"):
         t0 = time.perf_counter()
         metrics = measured(run, plan.experiment, m)
         rows.setdefault(plan.cell, {}).setdefault(plan.seed, {}).update(metrics)
         if plan.experiment == "obstacle" and plan.cell not in refs:
             refs[plan.cell] = references(plan.cell, plan, m, s)
-        print(f"{run}: measured ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        progress.echo(f"{run}: measured ({time.perf_counter() - t0:.0f} s)", err=True)
     from .figures import fig_study
 
     s.docs.mkdir(parents=True, exist_ok=True)
