@@ -135,14 +135,16 @@ def _value(v: Any, limit: int = 80) -> str:
     return text
 
 
-def config_help(task: str = "light", prefix: str = "") -> str:
-    """Every key of `task` (or those starting with `prefix`): `key=default  # comment`."""
+def config_help(task: str = "light", prefix: str = "", exclude: tuple[str, ...] = ()) -> str:
+    """Every key of `task` (or those starting with `prefix`; none whose first part is in
+    `exclude`): `key=default  # comment`."""
     from .config import compose, to_dict
 
     cfg = to_dict(compose(task))
     chain = task_chain(task)
     parsed = [yaml_comments(f) for f in chain]
-    rows = [(k, _value(v)) for k, v in _flat(cfg) if k.startswith(prefix) and k != "defaults"]
+    rows = [(k, _value(v)) for k, v in _flat(cfg) if k.startswith(prefix) and k != "defaults"
+            and k.split(".", 1)[0] not in exclude]
     width = min(max((len(k) + len(v) + 1 for k, v in rows), default=0), 44)
     files = " on ".join(f"tasks/{f.name}" for f in chain)
     lines = [f"Keys of task={task} ({files}); override any with key=value:"]
@@ -162,12 +164,14 @@ def config_help(task: str = "light", prefix: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def print_help(doc: str, task: str = "light", prefix: str = "", heading: str = "") -> int:
-    """Print a command's docstring and the task keys it takes; exit code 0 even in a pipe."""
+def print_help(doc: str, task: str = "light", prefix: str = "", heading: str = "",
+               exclude: tuple[str, ...] = ()) -> int:
+    """Print a command's docstring and the task keys it takes (not those of `exclude`, e.g.
+    evolution's for a command that evolves nothing); exit code 0 even in a pipe."""
     text = (doc or "").strip("\n") + "\n\n"
     if heading:
         text += heading.rstrip() + "\n"
-    text += config_help(task, prefix)
+    text += config_help(task, prefix, exclude)
     emit(text)
     return 0
 

@@ -131,11 +131,19 @@ def replay_spec(cfg: dict[str, Any], args: ReplayArgs) -> TaskSpec:
     return TaskSpec.from_config(c)
 
 
+#: task keys that only evolution reads (and replay's own seed, steps, out): not in its --help
+EVOLUTION_ONLY = ("seed", "steps", "out", "population", "generations", "workers", "evaluator",
+                  "ray_address", "algorithm", "episodes_from", "episodes", "episodes_aggregate",
+                  "validation", "log", "selection", "costs", "variation", "schedule", "neat",
+                  "cmaes")
+
+
 def main(argv: list[str]) -> int:
     if wants_help(argv):
         return print_help(__doc__.rstrip() + "\n\n" + key_table(KEYS), help_task(argv), heading=(
-            "A run's config.yaml holds these keys, with the run's values; task= replays in "
-            "another task's arena."))
+            "A run's config.yaml holds these world keys, with the run's values; task= replays in "
+            "another task's arena (evolution's keys, which a replay does not use, are left out)."),
+            exclude=EVOLUTION_ONLY)
     args = parse_args(argv)
     if not args.run_dir.is_dir():
         what = "is not a directory" if args.run_dir.exists() else "does not exist"

@@ -39,10 +39,10 @@ robot:
     floor_median: 64    # counts: each sensor's constant floor, median over robots
     floor_sd_sensor: 0.43 # sd of log(floor) from sensor to sensor
     floor_sd_day: 0.16  # sd of log(floor) shared by all 8 sensors (day to day)
-    floor_sd_sensor_day: 0.19
+    floor_sd_sensor_day: 0.19  # sd of log(floor) of one sensor on one day (sensor x day)
     gain_sd_sensor: 0.16  # sd of log(gain) from sensor to sensor
     gain_sd_day: 0.17   # sd of log(gain) shared by all sensors (day to day)
-    gain_sd_sensor_day: 0.10
+    gain_sd_sensor_day: 0.10   # sd of log(gain) of one sensor on one day (sensor x day)
     noise_sd: 5         # per-reading noise, counts (sd)
     noise_rel: 0.02     # per-reading noise, relative (sd)
   noise:
@@ -78,30 +78,30 @@ variation:               # ENS3 variation operator V (docs/algorithm.md justifie
 schedule: []            # [{generation: 50, p_delete_neuron: 0.05}, ...] operator changes
 neat:                    # algorithm=neat: neat-python 2.0.0 (names as in its config file)
   initial_connection: full_direct  # NEAT's minimal start: every input to every output
-  compatibility_threshold: 3.0
-  compatibility_disjoint_coefficient: 1.0
-  compatibility_weight_coefficient: 0.5
-  conn_add_prob: 0.5
-  conn_delete_prob: 0.2
-  node_add_prob: 0.2
-  node_delete_prob: 0.1
-  single_structural_mutation: false
+  compatibility_threshold: 3.0  # genomic distance below which two genomes share a species
+  compatibility_disjoint_coefficient: 1.0  # distance weight of disjoint and excess genes
+  compatibility_weight_coefficient: 0.5  # distance weight of matching genes' weight difference
+  conn_add_prob: 0.5       # per child: add a connection
+  conn_delete_prob: 0.2    # per child: delete a connection
+  node_add_prob: 0.2       # per child: add a node (splitting a connection)
+  node_delete_prob: 0.1    # per child: delete a node
+  single_structural_mutation: false  # true: at most one structural change per child
   weight_init_stdev: 1.0   # new weights N(0, 1), clipped to +-variation.weight_bound
-  weight_mutate_rate: 0.8
+  weight_mutate_rate: 0.8  # per weight: perturb by N(0, weight_mutate_power)
   weight_mutate_power: 0.5 # = variation.sigma_weight
-  weight_replace_rate: 0.1
-  enabled_mutate_rate: 0.01
+  weight_replace_rate: 0.1 # per weight: replace by a new N(0, weight_init_stdev) draw
+  enabled_mutate_rate: 0.01  # per connection: flip its enabled flag
   bias_init_stdev: 1.0     # bias settings apply only with variation.evolve_bias: true
-  bias_mutate_rate: 0.7
-  bias_mutate_power: 0.5
-  bias_replace_rate: 0.1
+  bias_mutate_rate: 0.7    # per bias: perturb by N(0, bias_mutate_power)
+  bias_mutate_power: 0.5   # sd of a bias perturbation
+  bias_replace_rate: 0.1   # per bias: replace by a new N(0, bias_init_stdev) draw
   elitism: 2               # per species, carried over unchanged
-  survival_threshold: 0.2
-  min_species_size: 2
-  max_stagnation: 20
-  species_elitism: 2
-  species_fitness_func: max
-  reset_on_extinction: true
+  survival_threshold: 0.2  # share of each species that may reproduce
+  min_species_size: 2      # fewest offspring a species is given
+  max_stagnation: 20       # generations without improvement before a species is removed
+  species_elitism: 2       # best species kept whatever their stagnation
+  species_fitness_func: max  # a species' fitness from its members': max | mean | median
+  reset_on_extinction: true  # all species extinct: start a new random population
 cmaes:                   # algorithm=cmaes: cmaes 0.13.1 over a fixed network
   hidden: 4                # k hidden neurons; every input and every non-input neuron feeds every
                            # non-input neuron (outputs and hidden: fully recurrent, self-loops)
