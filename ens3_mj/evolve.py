@@ -38,6 +38,7 @@ from .cli import print_help as cli_help
 from .config import TaskSpec, check_overrides, compose, to_dict, validate_config
 from .ens3.algorithm import ENS3Config, GenerationResult, ens3_config  # noqa: F401 - re-exported
 from .errors import Terminated, UserError, run_cli
+from .observers import Generation, ProgressLine, RecordingObserver, RunWriter, writing
 from .rundir import (  # noqa: F401 - CHECKPOINT_* and RunDir: re-exported for older imports
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
@@ -258,7 +259,7 @@ def _main(task: str | None, resume: str | None, overrides: list[str], argv: list
         run.provenance["resumed"] = [*run.provenance.get("resumed", []),
                                      runinfo.resumed_entry(argv)]
     run.meta = {"run_id": run.provenance["run_id"], "task": cfg["task"], "seed": cfg["seed"]}
-    _writing(run, "config.yaml", run.create, cfg)
+    writing(run, "config.yaml", run.create, cfg)
     if ck is not None or not claim:
         return evolve(cfg, spec, algo, run, history, timing, best, best_train), run
     try:
@@ -285,18 +286,6 @@ def _abandon(run: RunDir) -> None:
             d.rmdir()  # only when empty: anything else stays
         except OSError:
             pass
-
-
-def _writing(run: RunDir, what: str, write: Any, *args: Any) -> None:
-    """Run `write`; a full disk or a read-only folder is one line (the checkpoint on disk
-    stays the last complete one: it is written last, atomically)."""
-    try:
-        write(*args)
-    except OSError as exc:
-        kept = ("; the checkpoint of the last finished generation is intact: free space and "
-                f"continue with resume={run.path}") if run.checkpoint.exists() else ""
-        raise UserError(f"cannot write {what} in {run.path} ({exc.strerror or exc}){kept}"
-                        ) from None
 
 
 def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, history: list[dict],
@@ -330,8 +319,10 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
     validator = (Validator(evaluator, proto.validation_episodes, proto.validation_top,
                            costs_of(cfg)) if proto.validation_episodes else None)
     replays = BackgroundReplays(spec, recorder.log_replay) if recorder.replay_every else None
+    # what happens with a finished generation, in this order (ens3_mj/observers.py)
+    observers = [RunWriter(run, history, timing), RecordingObserver(recorder, replays),
+                 ProgressLine(generations, emit)]
     t_start = time.perf_counter()
-    done_here = 0
     try:
         while algo.generation < generations:
             t0 = time.perf_counter()
@@ -347,11 +338,6 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
             result = algo.tell(scored)  # EvalResult per genome
             picked = validator.pick(genomes, result.fitness) if validator else None
             wall = time.perf_counter() - t0
-            row = history_row(result, None if picked is None else picked.fitness,
-                              proto.episodes)
-            history.append(row)
-            timing.append({"generation": result.generation, "wall_s": f"{wall:.3f}",
-                           "evals_per_s": f"{len(genomes) / wall:.2f}"})
             if result.best_fitness > best_train["fitness"]:
                 best_train = {"generation": result.generation, "fitness": result.best_fitness,
                               "genome": result.best_genome.to_dict()}
@@ -362,16 +348,12 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
                         "genome": genomes[picked.index].to_dict(),
                         "training_fitness": result.fitness[picked.index],
                         "validation_episodes": proto.validation_episodes}
-            _writing(run, f"generation {result.generation}", run.write_generation,
-                     history, timing, result, best, algo.state_dict(),
-                     None if picked is None else best_train)
-            recorder.log_generation(result, wall)
-            if replays is not None and recorder.replay_due(result.generation):
-                replays.submit(result.generation, result.best_genome, seed)
-            done_here += 1
-            per_gen = (time.perf_counter() - t_start) / done_here
-            emit(runinfo.progress_line(row, generations, len(genomes) / wall,
-                                       per_gen * (generations - algo.generation)))
+            done = Generation(result, history_row(result, None if picked is None
+                                                  else picked.fitness, proto.episodes),
+                              wall, seed, len(genomes), best, best_train, picked is not None,
+                              algo.state_dict(), generations - algo.generation)
+            for observer in observers:
+                observer.generation_done(done)
     except KeyboardInterrupt as exc:
         how = f"stopped by {exc.name}" if isinstance(exc, Terminated) else "interrupted"
         code = 128 + exc.signum if isinstance(exc, Terminated) else 130
@@ -385,10 +367,9 @@ def evolve(cfg: dict[str, Any], spec: TaskSpec, algo: Algorithm, run: RunDir, hi
                   "there is nothing to resume; start the run again", file=sys.stderr)
         return code
     finally:
-        if replays is not None:
-            replays.close()
         evaluator.close()
-        recorder.close()
+        for observer in observers:
+            observer.close()
     _, plot_note = runinfo.summary_png(run.path)
     emit(runinfo.summary_text(cfg, run.path, best, history, time.perf_counter() - t_start,
                               getattr(recorder, "path", None), plot_note))

@@ -185,7 +185,7 @@ def test_calibrate_plot_without_matplotlib_is_one_line_exit_2(tmp_path):
 
 COMMANDS = {  # command: a key comment its --help must show (from tasks/*.yaml)
     "ens3_mj.evolve": "master seed: start poses",
-    "ens3_mj.replay": "control steps per evaluation",
+    "ens3_mj.replay": "IR proximity: measured",  # a world key (evolution's are left out)
     "ens3_mj.calibrate": "multiplicative, uniform +-10 %",
     "ens3_mj.reproduce": "deletion probabilities are raised",
     "ens3_mj.bench": "fitness cost per hidden neuron",
@@ -198,6 +198,8 @@ def test_help_shows_the_yaml_comments_and_survives_a_closed_pipe(module):
                        timeout=120)
     assert r.returncode == 0 and not r.stderr, r.stderr
     assert COMMANDS[module] in r.stdout
+    if module == "ens3_mj.replay":  # its own out= only, none of evolution's keys
+        assert "population=" not in r.stdout and r.stdout.count("  out=") == 1
     # the reader is gone before the command writes anything: no BrokenPipeError, exit 0
     proc = subprocess.Popen([sys.executable, "-m", module, "--help"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
