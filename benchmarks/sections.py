@@ -1,9 +1,9 @@
 """Where one control step of the lagged order goes (BENCHMARKS.md, issue 13, fourth pass).
 
-    python benchmarks/sections.py [steps=2000] [reps=3]
+    python benchmarks/sections.py [task=obstacle|light] [steps=2000] [reps=3]
 
-On the bench's world, population and seed, one `Lockstep` batch of 50 (the Batch path):
-wall-clock timers (`time.perf_counter`, 0.12 us a call here; `time.thread_time` costs 0.86 us
+On the bench's world of the task (its shipped population, seed 0), one `Lockstep` batch of 50
+(the Batch path): wall-clock timers (`time.perf_counter`, 0.12 us a call here; `time.thread_time` costs 0.86 us
 and would add several us per control step) around the parts of `_step_lagged`, then the
 same-work limit (`bench.limit_time`) in the same process. Figures in us per robot and control
 step; each part is inclusive of the parts it calls (`_commands` holds `_network`).
@@ -23,20 +23,22 @@ from ens3_mj.evaluation import Lockstep, lagged
 
 PARTS = {
     lagged.LaggedOrder: ("_step_lagged", "_step_lagged_loop", "_bstep", "_own_substep",
-                         "_read_and_score", "_commands", "_last_sensing"),
+                         "_read_and_score", "_commands", "_last_sensing", "_read_light"),
     Lockstep: ("_network", "_fill", "_finish"),
 }
 
 
-KEYS = (Key("steps", int, 2000, "control steps per episode", lo=1),
+KEYS = (Key("task", str, "obstacle", "the world: obstacle or light",
+            choices=("obstacle", "light")),
+        Key("steps", int, 2000, "control steps per episode", lo=1),
         Key("reps", int, 3, "repetitions", lo=1))
 
 
 def main(argv: list[str]) -> int:
     opts = parse_keys(argv, KEYS).values
     steps, reps = opts["steps"], opts["reps"]
-    spec = load_spec("obstacle", [f"steps={steps}"])
-    pop, _ = bench.bench_population(50)
+    spec = load_spec(opts["task"], [f"steps={steps}"])
+    pop, _ = bench.bench_population(50, opts["task"])
     engine = Lockstep(spec)
     spent: collections.Counter = collections.Counter()
     clock = time.perf_counter
@@ -54,7 +56,7 @@ def main(argv: list[str]) -> int:
         for name in names:
             setattr(cls, name, timed(getattr(cls, name), name))
     engine.run(pop[:4], 0)  # warm-up
-    recorded, _ = bench.record_controls(spec, engine.model, pop, 0)
+    recorded, cast = bench.record_controls(spec, engine.model, pop, 0)
     sensing = bench.sensing_model(engine.model)
     n_limit = sum(len(r.ctrl) for r in recorded)
     for rep in range(reps):
@@ -63,7 +65,7 @@ def main(argv: list[str]) -> int:
         res = engine.run(pop, 0)
         total = clock() - t0
         n = sum(r.steps for r in res)
-        limit = bench.limit_time(engine.model, sensing, recorded, spec.substeps, 1, clock)
+        limit = bench.limit_time(engine.model, sensing, recorded, spec.substeps, 1, clock, cast)
         print(f"rep {rep}: evaluator {1e6 * total / n:.2f} us per robot and control step, "
               f"limit {1e6 * limit / n_limit:.2f} (same process, just after)")
         for name, s in spent.most_common():
