@@ -3,10 +3,11 @@
     python benchmarks/sections.py [task=obstacle|light] [steps=2000] [reps=3]
 
 On the bench's world of the task (its shipped population, seed 0), one `Lockstep` batch of 50
-(the Batch path): wall-clock timers (`time.perf_counter`, 0.12 us a call here; `time.thread_time` costs 0.86 us
-and would add several us per control step) around the parts of `_step_lagged`, then the
-same-work limit (`bench.limit_time`) in the same process. Figures in us per robot and control
-step; each part is inclusive of the parts it calls (`_commands` holds `_network`).
+(the Batch path): wall-clock timers (`time.perf_counter`, 0.12 us a call here;
+`time.thread_time` costs 0.86 us and would add several us per control step) around the parts
+of `_step_lagged`, then the same-work limit (`bench.limit_time`) in the same process. Figures
+in us per robot and control step; each part is inclusive of the parts it calls (`_commands`
+holds `_network`). Wall-clock: run it on a quiet machine.
 Nothing is written; the timers wrap the methods of this process only.
 """
 
