@@ -22,6 +22,7 @@ import sys
 import mujoco
 import numpy as np
 
+from . import progress
 from .cli import Key, key_table, parse_keys, print_help, wants_help
 from .config import load_spec
 from .episode import Episode
@@ -81,7 +82,7 @@ def proximity_band(robots: int, distances_mm: list[float] | None = None,
     ep.reset(data, 0)
     poses = _facing_poses(ep, data, mm)
     out = np.zeros((robots, 8, len(mm)))
-    for k in range(robots):
+    for k in progress.track(range(robots), "simulated robots", "robots"):
         mujoco.mj_resetData(ep.model, data)
         ep.reset(data, k)
         for s in range(8):

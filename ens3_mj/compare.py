@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from . import progress
 from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
 from .errors import UserError, run_cli
 from .rundir import RunDir
@@ -531,14 +532,14 @@ def main(argv: list[str]) -> int:
         raise UserError("algorithms= must include ens3: NEAT and CMA-ES take its episode seeds")
     a.out.mkdir(parents=True, exist_ok=True)
     summaries = []
-    for task in a.tasks:
-        for seed in a.seeds:
-            ens3_run = None
-            for algo in algos:
-                run = ensure_run(a, task, algo, seed, ens3_run if algo != "ens3" else None)
-                if algo == "ens3":
-                    ens3_run = run
-                summaries.append(run_summary(run, task, algo, seed, m))
+    combos = [(task, seed, algo) for task in a.tasks for seed in a.seeds for algo in algos]
+    ens3_run = None
+    for task, seed, algo in progress.track(combos, "compare", "runs"):
+        # ens3 comes first for each task and seed: the others take its episode seeds
+        run = ensure_run(a, task, algo, seed, ens3_run if algo != "ens3" else None)
+        if algo == "ens3":
+            ens3_run = run
+        summaries.append(run_summary(run, task, algo, seed, m))
     figures(summaries, a)
     atomic_write_text(a.out / "comparison.json", json.dumps(
         {"command": a.command, "measure": m, "runs": summaries}, indent=1) + "\n")

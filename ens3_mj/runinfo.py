@@ -100,8 +100,9 @@ def provenance(run_id: str, argv: list[str] | None = None) -> dict[str, Any]:
         "run_id": run_id,
         "ens3_mj": __version__,
         "git_commit": git_commit(),
-        "command": shlex.join([sys.executable, "-m", "ens3_mj.evolve", *args]),
-        "cwd": os.getcwd(),
+        "command": shlex.join([_shown_path(sys.executable, Path.cwd()), "-m",
+                               "ens3_mj.evolve", *args]),
+        "cwd": _shown_cwd(),
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "host": platform.node(),
         "platform": platform.platform(),
@@ -111,6 +112,26 @@ def provenance(run_id: str, argv: list[str] | None = None) -> dict[str, Any]:
         "numpy": numpy.__version__,
         "rerun_sdk": _version("rerun-sdk"),
     }
+
+
+def _shown_path(path: str, base: Path) -> str:
+    """`path` relative to `base` when it lies inside it (`.venv/bin/python`), else with the
+    home folder as ~: a committed run folder names no machine's absolute paths."""
+    p = Path(path)
+    try:
+        return p.relative_to(base).as_posix()
+    except ValueError:
+        home = Path.home()
+        return ("~/" + p.relative_to(home).as_posix()) if p.is_relative_to(home) else str(p)
+
+
+def _shown_cwd() -> str:
+    """The working folder relative to the repository (`.` at its root), or as `_shown_path`."""
+    cwd = Path.cwd()
+    repo = Path(__file__).resolve().parents[1]
+    if (repo / "pyproject.toml").is_file() and cwd.resolve().is_relative_to(repo):
+        return cwd.resolve().relative_to(repo).as_posix() or "."
+    return _shown_path(str(cwd), Path("/nonexistent"))
 
 
 def resumed_entry(argv: list[str] | None = None) -> dict[str, Any]:

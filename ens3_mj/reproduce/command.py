@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import progress
 from ..cli import Key, dataclass_keys, key_table, parse_keys, print_help, settings_of, wants_help
 from ..errors import UserError
 from .claims import CLAIMS
@@ -89,11 +90,11 @@ def main(argv: list[str]) -> int:
         if missing:
             raise UserError(f"claims {','.join(map(str, missing))} have no measurement on these "
                             f"runs in {cached}; drop measure=false to measure them")
-    for c in (s.claims if s.measure else ()):
+    for c in progress.track(s.claims if s.measure else (), "measuring claims", "claims"):
         t0 = time.perf_counter()
         results[c] = {**CLAIMS[c].measure(runs, s), "runs": used[c]}
-        print(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr)
+        progress.echo(f"claim {c}: {results[c]['passed']} ({time.perf_counter() - t0:.0f} s)",
+                      err=True)
     s.docs.mkdir(parents=True, exist_ok=True)
     made = figures(runs["obstacle"], runs["light"], s) \
         if s.measure and runs["obstacle"] and runs["light"] else []
