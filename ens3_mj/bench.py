@@ -102,9 +102,8 @@ def parse(argv: list[str]) -> dict:
     return opts
 
 
-POPULATION = Path(__file__).parent / "_bench" / "population.json"
 #: the shipped population of each task (genomes of a real evolution run in that world)
-POPULATIONS = {"obstacle": POPULATION,
+POPULATIONS = {"obstacle": Path(__file__).parent / "_bench" / "population.json",
                "light": Path(__file__).parent / "_bench" / "population_light.json"}
 TASKS = tuple(POPULATIONS)
 

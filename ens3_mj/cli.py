@@ -116,12 +116,13 @@ def task_chain(task: str) -> list[Path]:
     return out
 
 
-def _flat(cfg: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+def flatten(cfg: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """(dotted key, value) of every leaf of a nested config (an empty mapping is a leaf)."""
     items: list[tuple[str, Any]] = []
     for k, v in cfg.items():
         key = f"{prefix}{k}"
         if isinstance(v, dict) and v:
-            items += _flat(v, key + ".")
+            items += flatten(v, key + ".")
         else:
             items.append((key, v))
     return items
@@ -143,7 +144,7 @@ def config_help(task: str = "light", prefix: str = "", exclude: tuple[str, ...] 
     cfg = to_dict(compose(task))
     chain = task_chain(task)
     parsed = [yaml_comments(f) for f in chain]
-    rows = [(k, _value(v)) for k, v in _flat(cfg) if k.startswith(prefix) and k != "defaults"
+    rows = [(k, _value(v)) for k, v in flatten(cfg) if k.startswith(prefix) and k != "defaults"
             and k.split(".", 1)[0] not in exclude]
     width = min(max((len(k) + len(v) + 1 for k, v in rows), default=0), 44)
     files = " on ".join(f"tasks/{f.name}" for f in chain)

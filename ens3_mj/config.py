@@ -303,10 +303,10 @@ class TaskSpec:
             if missing:
                 raise UserError(f"light fitness needs {sorted(missing)}; add fitness.NAME=VALUE")
         check_fitness_keys(self.experiment, self.fitness)
-        if self.fitness.get("function"):
+        if self.fitness_function:
             from .fitness import load_function
 
-            load_function(str(self.fitness["function"]))  # one line if it does not resolve
+            load_function(self.fitness_function)  # one line if it does not resolve
 
     @property
     def fitness_function(self) -> str | None:

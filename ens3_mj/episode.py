@@ -407,17 +407,15 @@ class Episode:
 
     def user_step(self, data: mujoco.MjData) -> np.ndarray:
         """This step's value of the user's fitness function (a batch of one)."""
-        from .fitness import Step, check, lamp_distance
+        from .fitness import Step, check
 
         x, y, yaw = self.pose(data)
         pose = np.array([[x, y, yaw]])
         # light readings when the task senses light (its inputs), else the dark value
         light = self.light if self.spec.uses_light else np.full(8, LIGHT_DARK)
-        step = Step(motors=self.motors[None], proximity=self.proximity[None],
-                    light=np.asarray(light, dtype=float)[None],
-                    collided=np.array([self.collided]), pose=pose,
-                    lamp_distance=lamp_distance(pose[:, :2], self.lamp_positions(data)[None]),
-                    t=np.array([self.t]))
+        step = Step.of(self.motors[None], self.proximity[None],
+                       np.asarray(light, dtype=float)[None], np.array([self.collided]), pose,
+                       self.lamp_positions(data)[None], np.array([self.t]))
         return check(self.spec.fitness_function, self.user_fitness, step)
 
     def done(self) -> bool:

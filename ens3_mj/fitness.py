@@ -53,6 +53,15 @@ class Step:
     t: np.ndarray
 
 
+    @classmethod
+    def of(cls, motors: np.ndarray, proximity: np.ndarray, light: np.ndarray,
+           collided: np.ndarray, pose: np.ndarray, lamps: np.ndarray, t: np.ndarray) -> Step:
+        """The Step of B robots from their quantities and their lamps' world positions
+        (B, m, 3): the one place the composer task and the evaluator build it."""
+        return cls(motors=motors, proximity=proximity, light=light, collided=collided,
+                   pose=pose, lamp_distance=lamp_distance(pose[:, :2], lamps), t=t)
+
+
 FitnessFunction = Callable[[Step], np.ndarray]
 
 

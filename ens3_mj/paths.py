@@ -21,3 +21,10 @@ def model_path(filename: str = "khepera.xml") -> Path:
 
 def tasks_dir() -> Path:
     return data_dir("tasks")
+
+
+def repo_root() -> Path | None:
+    """The source checkout the package runs from (its pyproject.toml beside the package), or
+    None for an installed wheel: where committed results/ and relative provenance refer to."""
+    root = _PKG.parent
+    return root if (root / "pyproject.toml").is_file() else None

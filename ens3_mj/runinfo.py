@@ -127,9 +127,11 @@ def _shown_path(path: str, base: Path) -> str:
 
 def _shown_cwd() -> str:
     """The working folder relative to the repository (`.` at its root), or as `_shown_path`."""
+    from .paths import repo_root
+
     cwd = Path.cwd()
-    repo = Path(__file__).resolve().parents[1]
-    if (repo / "pyproject.toml").is_file() and cwd.resolve().is_relative_to(repo):
+    repo = repo_root()
+    if repo is not None and cwd.resolve().is_relative_to(repo):
         return cwd.resolve().relative_to(repo).as_posix() or "."
     return _shown_path(str(cwd), Path("/nonexistent"))
 

@@ -32,12 +32,12 @@ from typing import Any
 import numpy as np
 
 from . import progress
-from .cli import Key, dataclass_keys, emit, key_table, parse_keys, settings_of, wants_help
+from .cli import Key, dataclass_keys, emit, flatten, key_table, parse_keys, settings_of, wants_help
 from .config import TaskSpec, compose, known_tasks, to_dict
 from .ens3.genome import Genome, atomic_write_text
 from .errors import UserError, run_cli
 from .files import loads_yaml, read_text_capped
-from .paths import tasks_dir
+from .paths import repo_root, tasks_dir
 from .rundir import RunDir, run_name
 from .stats import bootstrap_median
 
@@ -188,7 +188,8 @@ def plans(grid: dict[str, Any], s: Settings) -> list[Plan]:
 # -- running -----------------------------------------------------------------------------------
 
 #: the repository's committed results (absent in an installed wheel)
-COMMITTED = Path(__file__).resolve().parents[1] / "results"
+_ROOT = repo_root()
+COMMITTED = _ROOT / "results" if _ROOT else None
 
 
 def share_equal(todo: list[Plan], grid: dict[str, Any], s: Settings) -> dict[str, str]:
@@ -215,16 +216,6 @@ BEFORE_KEYS = {"episodes": 1, "episodes_aggregate": "mean", "fitness.variant": "
                "validation.top": 1}
 
 
-def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict) and v:
-            out.update(_flat(v, f"{pre}{k}."))
-        else:
-            out[f"{pre}{k}"] = v
-    return out
-
-
 def config_diff(plan: Plan) -> str | None:
     """How the config in the plan's folder differs from the plan's (the first key, with both
     values), or None: equal, or no folder yet. A key the run predates counts as its
@@ -232,8 +223,8 @@ def config_diff(plan: Plan) -> str | None:
     rd = RunDir(plan.out)
     if not rd.config_file.is_file():
         return None
-    have = _flat(_strip(to_dict(rd.saved_config())))
-    want = _flat(_strip(_config_of(plan)))
+    have = dict(flatten(_strip(to_dict(rd.saved_config()))))
+    want = dict(flatten(_strip(_config_of(plan))))
     for k in sorted(set(have) | set(want)):
         a = have.get(k, BEFORE_KEYS.get(k, "absent"))
         b = want.get(k, BEFORE_KEYS.get(k, "absent"))
@@ -242,18 +233,25 @@ def config_diff(plan: Plan) -> str | None:
     return None
 
 
-def status(plan: Plan) -> tuple[str, int]:
-    """What `ensure` would do with `plan`: reuse, resume or evolve, and generations left."""
+def status(plan: Plan) -> tuple[str, str, int]:
+    """What `ensure` does with `plan` (refused, reuse, resume or evolve), said in words, and
+    the generations left to evolve."""
     rd = RunDir(plan.out)
     diff = config_diff(plan)
     if diff:
-        return f"refused, evolved with another config ({diff})", 0
+        return "refused", f"evolved with another config ({diff})", 0
     if finished(plan.out, plan.generations):
-        return "reuse", 0
+        return "reuse", "reuse", 0
     if rd.checkpoint.is_file():
         done = int(rd.checkpoint_data()["generation"])
-        return f"resume at generation {done}", plan.generations - done
-    return "evolve", plan.generations
+        return "resume", f"resume at generation {done}", plan.generations - done
+    return "evolve", "evolve", plan.generations
+
+
+def _work(cfg: dict[str, Any]) -> tuple:
+    """What sets a generation's work: (experiment, population, steps, episodes)."""
+    return (cfg["experiment"], int(cfg["population"]), int(cfg["steps"]),
+            int(cfg.get("episodes", 1)))
 
 
 def seconds_per_generation(runs: Path) -> dict[tuple, float]:
@@ -262,9 +260,7 @@ def seconds_per_generation(runs: Path) -> dict[tuple, float]:
     by: dict[tuple, list[float]] = {}
     for timing in runs.glob("*/*/timing.csv"):
         try:
-            cfg = RunDir(timing.parent).load_config()
-            key = (cfg["experiment"], int(cfg["population"]), int(cfg["steps"]),
-                   int(cfg.get("episodes", 1)))
+            key = _work(RunDir(timing.parent).load_config())
             rows = timing.read_text().splitlines()[1:]
             by.setdefault(key, []).extend(float(r.split(",")[1]) for r in rows if r)
         except (UserError, KeyError, ValueError, IndexError, OSError):
@@ -278,10 +274,9 @@ def print_plan(todo: list[Plan], shared: dict[str, str], s: Settings) -> None:
     total, unknown = 0.0, 0
     emit(f"study plan: {len(todo)} runs in {s.runs} (nothing is evolved: plan=true)")
     for p in todo:
-        what, left = status(p)
-        cfg = _config_of(p)
-        key = (cfg["experiment"], int(cfg["population"]), int(cfg["steps"]),
-               int(cfg.get("episodes", 1)))
+        kind, what, left = status(p)
+        what = f"refused, {what}" if kind == "refused" else what
+        key = _work(_config_of(p))
         est = ""
         if left:
             if key in speed:
@@ -299,13 +294,15 @@ def print_plan(todo: list[Plan], shared: dict[str, str], s: Settings) -> None:
 
 def refuse_committed(todo: list[Plan], s: Settings) -> None:
     """Evolving into the repository's committed results/ only when asked (write=true)."""
+    if COMMITTED is None:
+        return
     try:
         inside = s.runs.resolve().is_relative_to(COMMITTED)
     except OSError:
         return
     if not inside or s.write:
         return
-    new = [p for p in todo if status(p)[1]]
+    new = [p for p in todo if status(p)[2]]
     if new:
         raise UserError(f"runs={s.runs} holds committed results and {len(new)} runs would be "
                         f"evolved into it (first: cell {new[0].cell}); choose runs=runs/study, "
@@ -348,17 +345,15 @@ def ensure(plan: Plan, s: Settings) -> Path:
     from .evolve import run as evolve
 
     run = plan.out
-    rd = RunDir(run)
-    diff = config_diff(plan)
-    if diff:
-        raise UserError(f"{run} was evolved with another config ({diff}); delete it or "
-                        "choose another runs=DIR")
-    if finished(run, plan.generations):
+    kind, what, _ = status(plan)
+    if kind == "refused":
+        raise UserError(f"{run} was {what}; delete it or choose another runs=DIR")
+    if kind == "reuse":
         return run
     execution = [f"workers={s.workers}", f"evaluator={s.evaluator}"]
     if s.ray_address:
         execution.append(f"ray_address={s.ray_address}")
-    if rd.checkpoint.is_file():
+    if kind == "resume":
         evolve(resume=run, overrides=execution)
     else:
         evolve(plan.task, [*plan.overrides, f"out={run}", "log=none", *execution])

@@ -35,7 +35,7 @@ from __future__ import annotations
 import copy
 import math
 from collections import deque
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -178,6 +178,17 @@ class _Job:
     trace: bool
 
 
+def floor_plane(model: mujoco.MjModel) -> float | None:
+    """The height of the arena's floor when the geoms rays see (group 0) hold exactly one
+    plane and it is horizontal; None otherwise (the culling and free lines of sight below
+    then do not apply)."""
+    g0 = np.flatnonzero(model.geom_group == 0)
+    planes = [g for g in g0 if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    if len(planes) != 1 or not np.array_equal(model.geom_quat[planes[0]], [1, 0, 0, 0]):
+        return None
+    return float(model.geom_pos[planes[0]][2])
+
+
 class RayCull:
     """When the 40 IR casts can be skipped exactly: with nothing the rays see (geom group 0:
     the floor, walls and obstacles) within PROX_RANGE of any ray origin, every ray reads "no
@@ -200,11 +211,9 @@ class RayCull:
              ) -> RayCull | None:
         from ..sensors import PROX_RANGE
 
-        g0 = np.flatnonzero(model.geom_group == 0)
-        planes = [g for g in g0 if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
-        if len(planes) != 1 or not np.array_equal(model.geom_quat[planes[0]], [1, 0, 0, 0]):
+        z0 = floor_plane(model)
+        if z0 is None:
             return None
-        z0 = float(model.geom_pos[planes[0]][2])
         d = mujoco.MjData(model)
         mujoco.mj_resetData(model, d)
         episode.start(d, (0.0, 0.0, 0.0))  # the rest pose at the origin (level)
@@ -322,7 +331,8 @@ class Lockstep(SplitOrder, LaggedOrder):
         self._tracing = 0  # active slots recording a trace
         self._lamp_table = ([ep.lamp_position(t) for t in range(spec.steps + 1)]
                             if ep.lamp_mocap >= 0 else [])
-        self._grid = SafeGrid(spec, self.model, self._robot_root())
+        root = self._robot_root()
+        self._grid = SafeGrid(spec, self.model, root)
         # geom 0 is the floor in every arena (not an obstacle): contacts with it come first
         self._floor_first = not ep.obstacle_flags[0]
         # the lagged order (see `_step_lagged`): the network acts on readings >= 1 step old and
@@ -336,8 +346,7 @@ class Lockstep(SplitOrder, LaggedOrder):
         # Python loop (`_step_lagged_loop`); False: always the loop
         self._batched = True
         # the IR casts skipped where they cannot hit anything (lagged order: `RayCull`)
-        self._cull = RayCull.make(spec, self.model, ep, self._robot_root()) if self._lagged \
-            else None
+        self._cull = RayCull.make(spec, self.model, ep, root) if self._lagged else None
         self.culled = 0  # robot-steps whose IR casts were skipped (the bench reports them)
         self._bt: mujoco.batch.Batch | None = None
         self._in_batch = False  # the active episodes' states are in the batch's rows
@@ -383,13 +392,12 @@ class Lockstep(SplitOrder, LaggedOrder):
         when that does not hold (obstacles): every line of sight is cast."""
         m = self.model
         half = float(self.spec.layout.half) - 1e-6
-        g0 = np.flatnonzero(m.geom_group == 0)
-        planes = [g for g in g0 if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
-        if len(planes) != 1 or not np.array_equal(m.geom_quat[planes[0]], [1, 0, 0, 0]):
+        z0 = floor_plane(m)
+        if z0 is None:
             return None
-        floor = float(m.geom_pos[planes[0]][2]) + 1e-3
-        for g in g0:
-            if g == planes[0]:
+        floor = z0 + 1e-3
+        for g in np.flatnonzero(m.geom_group == 0):
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
                 continue
             if (m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX
                     or not np.array_equal(m.geom_quat[g], [1, 0, 0, 0])):
@@ -555,20 +563,25 @@ class Lockstep(SplitOrder, LaggedOrder):
     def busy(self) -> bool:
         return bool(self.active or self.pending)
 
-    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int], trace: bool = False
-            ) -> list[RolloutResult]:
+    def run(self, genomes: Sequence[Genome], seed: int | Sequence[int], trace: bool = False,
+            progress: Callable[[int], None] | None = None) -> list[RolloutResult]:
         """Evaluate `genomes` on seed `seed` (one for all, or one per genome); results in the
         order of `genomes`."""
         for i, (g, s) in enumerate(zip(genomes, per_genome(seed, len(genomes)), strict=True)):
             self.submit(i, g, s, trace)
-        return self.drain(len(genomes))
+        return self.drain(len(genomes), progress)
 
-    def drain(self, n: int) -> list[RolloutResult]:
-        """Step until every submitted episode has ended; results by key 0..n-1."""
+    def drain(self, n: int, progress: Callable[[int], None] | None = None
+              ) -> list[RolloutResult]:
+        """Step until every submitted episode has ended; results by key 0..n-1; `progress`
+        is called with the number of episodes each step ended."""
         out: list[RolloutResult | None] = [None] * n
         while self.busy:
-            for key, res in self.step():
+            done = self.step()
+            for key, res in done:
                 out[key] = res  # type: ignore[index]
+            if done and progress is not None:
+                progress(len(done))
         return out  # type: ignore[return-value]
 
     def _fill(self) -> None:
@@ -759,6 +772,29 @@ class Lockstep(SplitOrder, LaggedOrder):
         rows = np.arange(len(self.slots))
         k = (self._t - self._latency) % (self._latency + 1)
         return self._hprox[rows, k], self._hlight[rows, k]
+
+    def _light_gain(self, act: list[int], ta: np.ndarray) -> np.ndarray | None:
+        """(len(act), 8) light-noise gains of the rows `act` at their step indices `ta` (each
+        row's own seed), or None without noise."""
+        if not self.noise:
+            return None
+        if len(self._seeds) == 1:  # one seed for all: one table
+            lgain = self._tables[next(iter(self._seeds))][3]
+            return None if lgain is None else lgain[ta]
+        slots = self.slots
+        return np.stack([self._tables[slots[i].job.seed][3][ti]
+                         for i, ti in zip(act, ta.tolist(), strict=True)])
+
+    def _remember(self, history: np.ndarray, values: np.ndarray, t: np.ndarray,
+                  tc: int | None) -> None:
+        """The readings of pose index t into the history the networks read `latency` steps
+        later (with a latency of 1 the next network reads the last readings themselves)."""
+        if self._latency == 1:
+            return
+        if tc is not None:
+            history[:, tc % (self._latency + 1)] = values
+        else:
+            history[np.arange(len(self.slots)), t % (self._latency + 1)] = values
 
     def _prox_mixed(self, act: list[int], t: np.ndarray | None = None) -> np.ndarray:
         """The readings of a batch that runs several seeds (K episodes per evaluation, a

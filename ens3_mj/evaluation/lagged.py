@@ -363,12 +363,7 @@ class LaggedOrder:
                 self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
         else:
             self._prox = self._prox_mixed(act, t)
-        if self._latency == 1:
-            pass  # the next network reads self._prox itself (`_observed`)
-        elif tc is not None:
-            self._hprox[:, tc % (self._latency + 1)] = self._prox
-        else:
-            self._hprox[np.arange(len(self.slots)), t % (self._latency + 1)] = self._prox
+        self._remember(self._hprox, self._prox, t, tc)
         light_reward = None
         if self.sense_light:
             self._read_light(act, t, tc)
@@ -395,15 +390,7 @@ class LaggedOrder:
         ta = t[act]
         lamp = self._lamp_xpos[np.maximum(ta - 1, 0)] if len(self._lamp_xpos) > 1 else \
             np.broadcast_to(self._lamp_xpos, (len(act), *self._lamp_xpos.shape[1:]))
-        gain = None
-        if self.noise:
-            if len(self._seeds) == 1:
-                lgain = self._tables[next(iter(self._seeds))][3]
-                gain = None if lgain is None else lgain[ta]
-            else:
-                slots = self.slots
-                gain = np.stack([self._tables[slots[i].job.seed][3][ti]
-                                 for i, ti in zip(act, ta.tolist(), strict=True)])
+        gain = self._light_gain(act, ta)
         sites = self._lsites[act]
         clear = None
         if self._los_box is not None:  # lines of sight known free: no cast (`_free_box`)
@@ -412,20 +399,12 @@ class LaggedOrder:
             clear = (np.abs(c[:, 0]) < half) & (np.abs(c[:, 1]) < half) & (c[:, 2] > floor)
         self._light[act] = ep.sensors.light_batch([self._ray_data] * len(act), sites,
                                                   self._lxmat[act], lamp, gain, clear)
-        if self._latency == 1:
-            pass  # the next network reads self._light itself (`_observed`)
-        elif tc is not None:
-            self._hlight[:, tc % (self._latency + 1)] = self._light
-        else:
-            self._hlight[np.arange(len(self.slots)), t % (self._latency + 1)] = self._light
+        self._remember(self._hlight, self._light, t, tc)
 
-    def _light_after(self: Lockstep, s: _Slot, tn: int) -> np.ndarray:
-        """(8,) light readings of slot `s`'s MjData at its current kinematics, with the light
-        noise of step index `tn` (an ending episode's last pose, a trace's)."""
-        gain = None
-        if self.noise:
-            lgain = self._tables[s.job.seed][3]
-            gain = None if lgain is None else lgain[tn][None]
+    def _light_after(self: Lockstep, i: int, s: _Slot, tn: int) -> np.ndarray:
+        """(8,) light readings of slot `i`'s (`s`) MjData at its current kinematics, with the
+        light noise of step index `tn` (an ending episode's last pose, a trace's)."""
+        gain = self._light_gain([i], np.array([tn]))
         return self.episode.sensors.light_batch([s.data], s.sites[None], s.xmat[None],
                                                 s.lamps[None], gain)[0]
 
@@ -439,7 +418,7 @@ class LaggedOrder:
             return
         if kinematics:
             mujoco.mj_kinematics(self.model, s.data)
-        light = self._light_after(s, t + 1)
+        light = self._light_after(i, s, t + 1)
         if self.episode.light_task:
             reward = float(step_reward(True, self.episode.weights, motors, light))
         self._record(s, i, motors, reward, prox=False, light=light)
@@ -459,7 +438,7 @@ class LaggedOrder:
             s.failed = True
             return
         if ep.light_task and self.sense_light:  # the last step's reward: p(T)'s light
-            light = self._light_after(s, int(self._t[i]))
+            light = self._light_after(i, s, int(self._t[i]))
             self._fitness[i] += step_reward(True, ep.weights, self._mprev[i], light)
         if s.rec is not None:
             tn = int(self._t[i])

@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 
 from ..config import TaskSpec
 from ..ens3.genome import Genome
-from .engine import DEFAULT_SLOTS, Lockstep, per_genome
+from .engine import DEFAULT_SLOTS, Lockstep
 from .pool import _maxrss_kb
 from .results import EvalResult, RolloutResult, _finished, evaluations
 
@@ -21,19 +21,7 @@ class LocalEvaluator:
         self.progress: Callable[[int], None] | None = None  # called with rollouts finished
 
     def run(self, genomes: Sequence[Genome], seed: int | Sequence[int]) -> list[RolloutResult]:
-        if self.progress is None:
-            return _finished(self.engine.run(genomes, seed), seed)
-        eng, n = self.engine, len(genomes)
-        for i, (g, s) in enumerate(zip(genomes, per_genome(seed, n), strict=True)):
-            eng.submit(i, g, s)
-        out: list[RolloutResult | None] = [None] * n
-        while eng.busy:
-            done = eng.step()
-            for key, res in done:
-                out[key] = res  # type: ignore[index]
-            if done:
-                self.progress(len(done))
-        return _finished(out, seed)  # type: ignore[arg-type]
+        return _finished(self.engine.run(genomes, seed, progress=self.progress), seed)
 
     def evaluate(self, genomes: Sequence[Genome], seed: int | Sequence[int]
                  ) -> list[EvalResult]:

@@ -103,10 +103,9 @@ class SplitOrder:
         ended += self._deadline.pop(self._clock, ())
         _concat(self._ray_views, out=self._rays.reshape(-1))
         one_seed = len(self._seeds) == 1
-        lgain = None
         before = self._prox  # the readings this step began with (reassigned below, not written)
         if one_seed:
-            _, gain, offset, lgain = self._tables[next(iter(self._seeds))]
+            _, gain, offset, _ = self._tables[next(iter(self._seeds))]
             if gain is not None:
                 self._prox = ep.ir.readings(self._rays, gain[t], offset[t])
             else:
@@ -114,7 +113,7 @@ class SplitOrder:
         else:  # mixed seeds (incremental feeding): per-slot gains
             self._prox = self._prox_mixed(act)
         if self.sense_light:
-            self._sense_light(act, lgain)
+            self._sense_light(act)
         if self._latency:
             rows = np.arange(len(self.slots))
             k = t % (self._latency + 1)
@@ -139,16 +138,15 @@ class SplitOrder:
         """This step's value of the user's fitness function for every row (idle rows get 0):
         the active rows as one batch, their quantities gathered as `Episode.user_step` reads
         them. A non-finite value fails that rollout (worst fitness), with one warning."""
-        from ..fitness import Step, lamp_distance
+        from ..fitness import Step
 
         ep, slots = self.episode, self.slots
         rows = np.array(act)
         pose = np.array([ep.pose(slots[i].data) for i in act])
         lamps = np.array([ep.lamp_positions(slots[i].data) for i in act]).reshape(
             len(act), -1, 3)
-        step = Step(motors=motors[rows], proximity=self._prox[rows], light=self._light[rows],
-                    collided=np.array([slots[i].collided for i in act]), pose=pose,
-                    lamp_distance=lamp_distance(pose[:, :2], lamps), t=self._t[rows])
+        step = Step.of(motors[rows], self._prox[rows], self._light[rows],
+                       np.array([slots[i].collided for i in act]), pose, lamps, self._t[rows])
         try:
             values = np.asarray(ep.user_fitness(step), dtype=float).reshape(len(act))
         except Exception as exc:  # noqa: BLE001 - the user's function: its error, one line
@@ -199,20 +197,13 @@ class SplitOrder:
                 noise[i] = tb[tl[i]]
         return motor_commands(speed, noise, self.episode.motor_level)
 
-    def _sense_light(self: Lockstep, act: list[int], lgain: np.ndarray | None) -> None:
+    def _sense_light(self: Lockstep, act: list[int]) -> None:
         slots = self.slots
         sub = [slots[i] for i in act]
         k = len(sub)
         sites = np.concatenate([s.sites for s in sub]).reshape(k, -1, 3)
         xmat = np.concatenate([s.xmat for s in sub]).reshape(k, -1, 9)
         lamps = np.concatenate([s.lamps for s in sub]).reshape(k, -1, 3)
-        gain = None
-        if self.noise:
-            if lgain is not None:  # one seed for all
-                gain = lgain[self._t[act]]
-            else:
-                tl = self._t.tolist()
-                gain = np.stack([self._tables[s.job.seed][3][tl[i]]
-                                 for i, s in zip(act, sub, strict=True)])
+        gain = self._light_gain(act, self._t[act])
         self._light[act] = self.episode.sensors.light_batch([s.data for s in sub], sites, xmat,
                                                             lamps, gain)
